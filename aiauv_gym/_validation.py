@@ -1,0 +1,32 @@
+"""Input validation helpers used at the public boundary."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from aiauv_gym.errors import InputShapeError, NonFiniteError
+
+
+def as_vector(value: object, size: int, name: str) -> np.ndarray:
+    """Return ``value`` as a finite float64 vector of length ``size``.
+
+    Raises:
+        InputShapeError: If the shape is not ``(size,)``.
+        NonFiniteError: If any entry is NaN or infinite.
+    """
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.shape != (size,):
+        raise InputShapeError(f"{name} must have shape ({size},), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise NonFiniteError(f"{name} contains NaN or infinite entries: {arr}")
+    return arr
+
+
+def as_array(value: object, shape: tuple[int, ...], name: str) -> np.ndarray:
+    """Return ``value`` as a finite float64 array of the given shape."""
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.shape != shape:
+        raise InputShapeError(f"{name} must have shape {shape}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise NonFiniteError(f"{name} contains NaN or infinite entries")
+    return arr
