@@ -1,0 +1,7 @@
+"""aiauv_gym: articulated intervention AUV simulator, CLF-ECBF QP control and Gymnasium envs."""
+
+from aiauv_gym.errors import AIAUVError
+from aiauv_gym.model import AIAUV, VehicleParams
+
+__version__ = "0.1.0"
+__all__ = ["AIAUV", "AIAUVError", "VehicleParams", "__version__"]

@@ -1,0 +1,278 @@
+"""Equations of motion of the AIAUV, thesis Section 4.3 (numba-compiled kernels).
+
+.. math::
+    \\dot\\xi = J_\\xi(q)\\zeta, \\qquad
+    M(\\theta)\\dot\\zeta + C(\\theta,\\zeta)\\zeta + D(\\theta,\\zeta)\\zeta + g(\\xi)
+    = B(\\theta) u \\quad (4.48)-(4.49)
+
+with, summed over all L links,
+
+.. math::
+    M = \\sum_i J_i^T M_i J_i, \\quad
+    C = \\sum_i J_i^T M_i \\dot J_i - J_i^T W_i J_i, \\quad
+    D = \\sum_i J_i^T D_i J_i, \\quad g = \\sum_i J_i^T g_i
+
+(4.56)-(4.65). The forward dynamics never forms M^-1 nor the C, D matrices: the
+bias ``n = C zeta + D zeta + g`` is accumulated link by link from the twists
+V_i = J_i zeta and c_i = dJ_i/dt zeta,
+
+.. math::
+    n = \\sum_i J_i^T \\big(M_i c_i - W_i V_i + D_i(V_i) V_i + g_i\\big),
+    \\qquad -W_i V_i = \\begin{bmatrix} \\omega\\times p \\\\ v\\times p + \\omega\\times h
+    \\end{bmatrix}, \\; (p, h) = M_i V_i,
+
+and M zeta_dot = B u - n is solved by an LU factorisation.
+
+The parameters travel to the kernels as one tuple ``pk`` built by
+:func:`pack_params`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from aiauv_gym.model import kinematics as kin
+from aiauv_gym.model.params import VehicleParams
+
+_JIT = {"cache": True, "nogil": True}
+
+#: Gravity direction in the NWU world frame (z up).
+GRAVITY_DIRECTION = np.array([0.0, 0.0, -1.0])
+
+
+def pack_params(params: VehicleParams) -> tuple:
+    """Flatten :class:`VehicleParams` into the array tuple the kernels take.
+
+    Returns ``(lengths, axes, Mi, d_lin, d_quad, f_coef, m_coef, thr_link, thr_wrench)``:
+    per-link spatial inertia about the link origin (L, 6, 6), linear and quadratic
+    damping (L, 6), restoring coefficients ``f_coef = (rho V - m) g`` (L,) and
+    ``m_coef = rho V g r_b - m g r_g`` (L, 3) so that
+    ``g_i = (f_coef gamma_i, m_coef x gamma_i)`` with gamma_i the gravity direction
+    in link i (4.64)-(4.65), and the thruster links (p,) and unit wrenches (p, 6).
+    """
+    n_links = params.n_links
+    if params.restoring:
+        buoy = params.rho * params.link_volumes * params.gravity
+        weight = params.masses * params.gravity
+        f_coef = buoy - weight
+        m_coef = buoy[:, None] * params.centres_of_buoyancy - weight[:, None] * params.centres_of_gravity
+    else:
+        f_coef = np.zeros(n_links)
+        m_coef = np.zeros((n_links, 3))
+    return (
+        np.ascontiguousarray(params.link_lengths, dtype=np.float64),
+        np.ascontiguousarray(params.joint_axes, dtype=np.float64),
+        np.ascontiguousarray(params.link_mass_matrices),
+        np.ascontiguousarray(params.linear_damping),
+        np.ascontiguousarray(params.quadratic_damping),
+        np.ascontiguousarray(f_coef, dtype=np.float64),
+        np.ascontiguousarray(m_coef, dtype=np.float64),
+        np.ascontiguousarray(params.thruster_links, dtype=np.int64),
+        np.ascontiguousarray(params.thruster_wrenches),
+    )
+
+
+@njit(**_JIT)
+def mass_matrix(jac: np.ndarray, mi: np.ndarray) -> np.ndarray:
+    """M = sum_i J_i^T M_i J_i (4.56), skipping the zero columns of each J_i."""
+    n_links, _, nd = jac.shape
+    m = np.zeros((nd, nd))
+    tmp = np.empty((6, nd))
+    for i in range(n_links):
+        k = min(6 + i, nd)
+        for r in range(6):
+            for c in range(k):
+                acc = 0.0
+                for s in range(6):
+                    acc += mi[i, r, s] * jac[i, s, c]
+                tmp[r, c] = acc
+        for a in range(k):
+            for b in range(a, k):
+                acc = 0.0
+                for s in range(6):
+                    acc += jac[i, s, a] * tmp[s, b]
+                m[a, b] += acc
+    for a in range(nd):
+        for b in range(a):
+            m[a, b] = m[b, a]
+    return m
+
+
+@njit(**_JIT)
+def _add_jt_wrench(jac_i: np.ndarray, wrench: np.ndarray, out: np.ndarray, k: int):
+    """out[:k] += J_i[:, :k]^T wrench."""
+    for c in range(k):
+        acc = 0.0
+        for s in range(6):
+            acc += jac_i[s, c] * wrench[s]
+        out[c] += acc
+
+
+@njit(**_JIT)
+def gravity_in_links(rel_rots: np.ndarray, quat: np.ndarray) -> np.ndarray:
+    """Gravity direction gamma_i = R_{n,i}^T gamma_0 in every link frame. Shape (L, 3)."""
+    rb = kin.quat_to_rot(quat)
+    g_base = np.array([-rb[2, 0], -rb[2, 1], -rb[2, 2]])  # R_b^T (0, 0, -1)
+    n_links = rel_rots.shape[0]
+    out = np.empty((n_links, 3))
+    for i in range(n_links):
+        for r in range(3):
+            out[i, r] = (
+                rel_rots[i, 0, r] * g_base[0]
+                + rel_rots[i, 1, r] * g_base[1]
+                + rel_rots[i, 2, r] * g_base[2]
+            )
+    return out
+
+
+@njit(**_JIT)
+def restoring_wrench(f_coef: float, m_coef: np.ndarray, gamma: np.ndarray) -> np.ndarray:
+    """g_i = G_i gamma_i (4.64)-(4.65) in the link frame. Shape (6,)."""
+    out = np.empty(6)
+    out[0] = f_coef * gamma[0]
+    out[1] = f_coef * gamma[1]
+    out[2] = f_coef * gamma[2]
+    out[3] = m_coef[1] * gamma[2] - m_coef[2] * gamma[1]
+    out[4] = m_coef[2] * gamma[0] - m_coef[0] * gamma[2]
+    out[5] = m_coef[0] * gamma[1] - m_coef[1] * gamma[0]
+    return out
+
+
+@njit(**_JIT)
+def link_bias_wrench(mi: np.ndarray, dlin: np.ndarray, dquad: np.ndarray, twist: np.ndarray,
+                     acc: np.ndarray) -> np.ndarray:
+    """M_i c_i - W_i V_i + D_i(V_i) V_i for one link (4.60)-(4.62). Shape (6,)."""
+    mom = mi @ twist
+    out = mi @ acc
+    v0, v1, v2, w0, w1, w2 = twist[0], twist[1], twist[2], twist[3], twist[4], twist[5]
+    p0, p1, p2, h0, h1, h2 = mom[0], mom[1], mom[2], mom[3], mom[4], mom[5]
+    out[0] += w1 * p2 - w2 * p1
+    out[1] += w2 * p0 - w0 * p2
+    out[2] += w0 * p1 - w1 * p0
+    out[3] += v1 * p2 - v2 * p1 + w1 * h2 - w2 * h1
+    out[4] += v2 * p0 - v0 * p2 + w2 * h0 - w0 * h2
+    out[5] += v0 * p1 - v1 * p0 + w0 * h1 - w1 * h0
+    for r in range(6):
+        out[r] += (dlin[r] + dquad[r] * abs(twist[r])) * twist[r]
+    return out
+
+
+@njit(**_JIT)
+def _unit_quat(q: np.ndarray) -> np.ndarray:
+    return q / np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+
+
+@njit(**_JIT)
+def generalized_terms(x: np.ndarray, pk: tuple):
+    """Mass matrix, bias and link quantities at state x.
+
+    Returns ``(M, bias, jac, rots)`` with bias = C zeta + D zeta + g (Shape (6+n,)).
+    """
+    lengths, axes, mi, dlin, dquad, f_coef, m_coef = pk[0], pk[1], pk[2], pk[3], pk[4], pk[5], pk[6]
+    n = axes.shape[0]
+    quat = _unit_quat(x[3:7])
+    theta = x[7 : 7 + n]
+    zeta = x[7 + n :]
+    rots = kin.joint_rotations(axes, theta)
+    jac = kin.link_jacobians(lengths, axes, rots)
+    twist, acc = kin.link_twists(lengths, axes, rots, zeta)
+    nd = 6 + n
+    bias = np.zeros(nd)
+    rel = kin.relative_rotations(rots)
+    gam = gravity_in_links(rel, quat)
+    for i in range(n + 1):
+        w = link_bias_wrench(mi[i], dlin[i], dquad[i], twist[i], acc[i])
+        w += restoring_wrench(f_coef[i], m_coef[i], gam[i])
+        _add_jt_wrench(jac[i], w, bias, min(6 + i, nd))
+    return mass_matrix(jac, mi), bias, jac, rots
+
+
+@njit(**_JIT)
+def actuator_matrix(jac: np.ndarray, thr_link: np.ndarray, thr_wrench: np.ndarray) -> np.ndarray:
+    """B(theta) = [J_k^T B_k ... , (0; I_n)] of (4.53)-(4.55). Shape (6+n, p+n)."""
+    nd = jac.shape[2]
+    n = nd - 6
+    p = thr_link.shape[0]
+    b = np.zeros((nd, p + n))
+    col = np.zeros(nd)
+    for j in range(p):
+        col[:] = 0.0
+        link = thr_link[j]
+        _add_jt_wrench(jac[link], thr_wrench[j], col, min(6 + link, nd))
+        b[:, j] = col
+    for j in range(n):
+        b[6 + j, p + j] = 1.0
+    return b
+
+
+@njit(**_JIT)
+def input_force(jac: np.ndarray, thr_link: np.ndarray, thr_wrench: np.ndarray,
+                u: np.ndarray) -> np.ndarray:
+    """tau = B(theta) u without forming B. Shape (6+n,)."""
+    nd = jac.shape[2]
+    n = nd - 6
+    p = thr_link.shape[0]
+    tau = np.zeros(nd)
+    for j in range(p):
+        link = thr_link[j]
+        _add_jt_wrench(jac[link], thr_wrench[j] * u[j], tau, min(6 + link, nd))
+    for j in range(n):
+        tau[6 + j] += u[p + j]
+    return tau
+
+
+@njit(**_JIT)
+def kinematic_rates(x: np.ndarray, n: int) -> np.ndarray:
+    """xi_dot = J_xi(q) zeta (4.7)-(4.10). Shape (7+n,)."""
+    quat = _unit_quat(x[3:7])
+    zeta = x[7 + n :]
+    out = np.empty(7 + n)
+    out[:3] = kin.quat_to_rot(quat) @ np.ascontiguousarray(zeta[:3])
+    out[3:7] = kin.quat_rate_matrix(quat) @ np.ascontiguousarray(zeta[3:6])
+    out[7:] = zeta[6:]
+    return out
+
+
+@njit(**_JIT)
+def state_derivative(x: np.ndarray, u: np.ndarray, pk: tuple) -> np.ndarray:
+    """x_dot = f(x) + g(x) u (4.50)-(4.52), solved with M (no explicit inverse)."""
+    n = pk[1].shape[0]
+    m, bias, jac, _ = generalized_terms(x, pk)
+    tau = input_force(jac, pk[7], pk[8], u)
+    out = np.empty(x.shape[0])
+    out[: 7 + n] = kinematic_rates(x, n)
+    out[7 + n :] = np.linalg.solve(m, tau - bias)
+    return out
+
+
+@njit(**_JIT)
+def coriolis_matrix(jac: np.ndarray, djac: np.ndarray, twist: np.ndarray,
+                    mi: np.ndarray) -> np.ndarray:
+    """C = sum_i J_i^T M_i dJ_i - J_i^T W_i J_i (4.60)-(4.61). Shape (6+n, 6+n)."""
+    n_links, _, nd = jac.shape
+    c = np.zeros((nd, nd))
+    for i in range(n_links):
+        mom = mi[i] @ twist[i]
+        w = np.zeros((6, 6))
+        sp = np.array([[0.0, -mom[2], mom[1]], [mom[2], 0.0, -mom[0]], [-mom[1], mom[0], 0.0]])
+        sh = np.array([[0.0, -mom[5], mom[4]], [mom[5], 0.0, -mom[3]], [-mom[4], mom[3], 0.0]])
+        w[:3, 3:] = sp
+        w[3:, :3] = sp
+        w[3:, 3:] = sh
+        ji = np.ascontiguousarray(jac[i])
+        c += ji.T @ (mi[i] @ np.ascontiguousarray(djac[i]) - w @ ji)
+    return c
+
+
+@njit(**_JIT)
+def damping_matrix(jac: np.ndarray, twist: np.ndarray, dlin: np.ndarray,
+                   dquad: np.ndarray) -> np.ndarray:
+    """D = sum_i J_i^T D_i(V_i) J_i (4.62), D_i diagonal. Shape (6+n, 6+n)."""
+    n_links, _, nd = jac.shape
+    d = np.zeros((nd, nd))
+    for i in range(n_links):
+        ji = np.ascontiguousarray(jac[i])
+        diag = dlin[i] + dquad[i] * np.abs(twist[i])
+        d += ji.T @ (diag[:, None] * ji)
+    return d
