@@ -44,7 +44,7 @@ class LieDerivatives(NamedTuple):
     lg: np.ndarray
 
 
-class CLFRow(NamedTuple):
+class CLFConstraint(NamedTuple):
     r"""One relaxed CLF constraint :math:`a^T u \le \mathrm{rhs} + \delta` (5.69).
 
     Attributes:
@@ -258,7 +258,7 @@ class RESCLF:
         lf = float(2.0 * Pe @ (self._F @ e) + w @ b_vec)
         return LieDerivatives(lf, w @ A_arr)
 
-    def constraint(self, eta: object, A: object, b: object) -> CLFRow:
+    def constraint(self, eta: object, A: object, b: object) -> CLFConstraint:
         r"""CLF row :math:`a^T u \le \mathrm{rhs} + \delta` of (5.69).
 
         .. math::
@@ -272,7 +272,7 @@ class RESCLF:
             b: Drift. Shape (d,).
 
         Returns:
-            ``CLFRow(a, rhs)`` with ``a`` of shape (m,).
+            ``CLFConstraint(a, rhs)`` with ``a`` of shape (m,).
 
         Raises:
             InputShapeError: If a shape is wrong.
@@ -280,4 +280,4 @@ class RESCLF:
         """
         lie = self.lie_derivatives(eta, A, b)
         rhs = -self.rate * self.value(eta) - lie.lf
-        return CLFRow(lie.lg, float(rhs))
+        return CLFConstraint(lie.lg, float(rhs))

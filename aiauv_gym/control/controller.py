@@ -1,0 +1,251 @@
+"""CLF-ECBF QP controllers: the hierarchical one (Algorithm 1) and the N-task one.
+
+:class:`CLFECBFController` takes priority levels, each a list of equality tasks
+(RES-CLF rows) and barriers (ECBF rows), and solves one QP per level through
+:class:`~aiauv_gym.control.hierarchy.HierarchicalQP`: redundancy resolution,
+dynamic control and control allocation in one go. The objective of every level is
+the thesis's (5.79): ``||A u + b||^2`` with A, b stacked over every equality task,
+plus a tiny ``regularization * ||u||^2`` that keeps the QP strictly convex.
+
+Ready-made configurations of the thesis (Section 5.4):
+
+* :func:`hierarchical_controller` — level 1: every barrier (hard) and the
+  end-effector position and attitude tasks (5.81); level 2: base position and
+  joint-velocity regulation (5.82).
+* :func:`n_task_controller` — one QP with all four tasks, soft priority through
+  the penalties W (5.80).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from aiauv_gym.control.barriers import (
+    ActuationIndexBarrier,
+    Barrier,
+    JointLimitBarriers,
+    SphereObstacleBarrier,
+)
+from aiauv_gym.control.context import ControlContext, build_context
+from aiauv_gym.control.hierarchy import HierarchicalQP, HierarchyResult, Level, LevelShape, Objective
+from aiauv_gym.control.qp import DEFAULT_BACKEND
+from aiauv_gym.control.tasks import (
+    BasePositionTask,
+    EndEffectorAttitudeTask,
+    EndEffectorPositionTask,
+    EqualityTask,
+    JointVelocityTask,
+)
+from aiauv_gym.errors import ConfigurationError
+from aiauv_gym.model import AIAUV
+
+
+class ControlStep(NamedTuple):
+    """What one controller step returns.
+
+    Attributes:
+        u: Input to apply (thrusts [N], joint torques [N m]). Shape (m,).
+        qp: The hierarchy's full result (status, fallback rung, slacks, timings).
+        task_errors: ``{task name: ||y||}``.
+        barrier_values: ``{barrier name: h}``.
+        context: The per-step quantities (for logging and plots).
+    """
+
+    u: np.ndarray
+    qp: HierarchyResult
+    task_errors: dict[str, float]
+    barrier_values: dict[str, float]
+    context: ControlContext
+
+
+class CLFECBFController:
+    """Strict-priority CLF-ECBF QP controller over any number of levels.
+
+    Args:
+        model: The vehicle model.
+        levels: Highest priority first; each a sequence of
+            :class:`~aiauv_gym.control.tasks.EqualityTask` and
+            :class:`~aiauv_gym.control.barriers.Barrier` objects.
+        u_max: Input bound |u| <= u_max [N, N m]; default the model's input limit.
+        du_max: Rate bound |u_k - u_{k-1}| <= du_max per control step.
+        backend: QP backend (see :mod:`aiauv_gym.control.qp`).
+        regularization: Weight of ||u||^2 added to the objective.
+        raise_on_failure: Raise :class:`~aiauv_gym.errors.QPError` instead of
+            using the fallback ladder.
+    """
+
+    def __init__(
+        self,
+        model: AIAUV,
+        levels: Sequence[Sequence[EqualityTask | Barrier]],
+        u_max: float | None = None,
+        du_max: float = 0.1,
+        backend: str = DEFAULT_BACKEND,
+        regularization: float = 1e-8,
+        raise_on_failure: bool = False,
+    ) -> None:
+        if not levels or any(len(level) == 0 for level in levels):
+            raise ConfigurationError("need at least one level and no empty level")
+        for level in levels:
+            for item in level:
+                if not isinstance(item, EqualityTask | Barrier):
+                    raise ConfigurationError(
+                        f"level items must be EqualityTask or Barrier, got {type(item).__name__}"
+                    )
+        self.model = model
+        self.levels = [list(level) for level in levels]
+        self.tasks = [t for level in self.levels for t in level if isinstance(t, EqualityTask)]
+        self.barriers = [b for level in self.levels for b in level if isinstance(b, Barrier)]
+        if not self.tasks:
+            raise ConfigurationError("the controller needs at least one equality task")
+        names = [t.name for t in self.tasks] + [n for b in self.barriers for n in b.names]
+        if len(set(names)) != len(names):
+            raise ConfigurationError(f"task and barrier names must be unique, got {names}")
+        self.u_max = float(model.params.input_limit if u_max is None else u_max)
+        self.du_max = float(du_max)
+        self.regularization = float(regularization)
+        shapes = [self._shape(level) for level in self.levels]
+        self.qp = HierarchicalQP(model.n_inputs, shapes, self.u_max, self.du_max, backend=backend,
+                                 raise_on_failure=raise_on_failure)
+        self.u_prev = np.zeros(model.n_inputs)
+
+    @staticmethod
+    def _shape(level: list) -> LevelShape:
+        n_clf = sum(isinstance(i, EqualityTask) for i in level)
+        bars = [b for b in level if isinstance(b, Barrier)]
+        n_soft = sum(b.size for b in bars if b.slack_weight is not None)
+        n_hard = sum(b.size for b in bars if b.slack_weight is None)
+        return LevelShape(n_clf, n_hard, n_soft)
+
+    def reset(self, u0: np.ndarray | None = None) -> None:
+        """Forget the previous input (the rate bound's anchor); zero by default."""
+        self.u_prev = np.zeros(self.model.n_inputs) if u0 is None else np.array(u0, dtype=float)
+
+    def task(self, name: str) -> EqualityTask:
+        """The equality task called ``name``."""
+        for t in self.tasks:
+            if t.name == name:
+                return t
+        raise KeyError(f"no task {name!r}; tasks are {[t.name for t in self.tasks]}")
+
+    def check_initial_state(self, x: np.ndarray, t: float = 0.0) -> dict[str, float]:
+        """Raise :class:`ConfigurationError` if a hard barrier is violated at ``x``.
+
+        Returns the barrier values. Run this before a rollout: a start outside the
+        safe set (obstacle containing the end-effector, joints beyond their limits,
+        a singular actuator configuration) has no forward-invariance guarantee.
+        """
+        ctx = build_context(self.model, x, t)
+        values = self._barrier_values(ctx)
+        bad = {k: v for k, v in values.items() if v < 0}
+        if bad:
+            raise ConfigurationError(f"the initial state violates the barriers {bad} (h < 0)")
+        return values
+
+    def _barrier_values(self, ctx: ControlContext, outs: dict | None = None) -> dict[str, float]:
+        values = {}
+        for b in self.barriers:
+            h = outs[id(b)].h if outs else b.values(ctx)
+            values.update(zip(b.names, map(float, h), strict=True))
+        return values
+
+    def objective(self, ios: list) -> Objective:
+        """||A u + b||^2 over the stacked equality tasks (5.79), plus the regularization."""
+        A = np.vstack([io.A for io in ios])
+        b = np.concatenate([io.b for io in ios])
+        obj = Objective.from_virtual_input(A, b)
+        return Objective(obj.H + self.regularization * np.eye(A.shape[1]), obj.c)
+
+    def compute(self, x: np.ndarray, t: float = 0.0) -> ControlStep:
+        """One control step at state x and time t [s]; updates the rate-bound anchor."""
+        ctx = build_context(self.model, x, t)
+        ios, errors, outs = {}, {}, {}
+        levels = []
+        for level in self.levels:
+            clf_rows, bar_rows = [], []
+            for item in level:
+                if isinstance(item, EqualityTask):
+                    io = item.io_terms(ctx)
+                    ios[item.name] = io
+                    errors[item.name] = float(np.linalg.norm(io.eta[: item.dim]))
+                    clf_rows.append(item.clf_row(ctx, io))
+                else:
+                    out = item.output(ctx)
+                    outs[id(item)] = out
+                    bar_rows.extend(item.rows(ctx, out))
+            levels.append(Level(clf_rows, bar_rows))
+        result = self.qp.solve(levels, self.objective(list(ios.values())), self.u_prev)
+        self.u_prev = result.u.copy()
+        return ControlStep(result.u, result, errors, self._barrier_values(ctx, outs), ctx)
+
+
+@dataclass(frozen=True)
+class ThesisGains:
+    """RES-CLF rates and penalties (Table 5.2) and ECBF gains of the thesis scenario."""
+
+    epsilon: tuple[float, float, float, float] = (1.2, 0.2, 1.2, 0.5)
+    weights: tuple[float, float, float, float] = (60.0, 60.0, 10.0, 10.0)
+    ecbf_gains: tuple[float, float] = (3.0, 4.0)
+    sigma_min: float = 0.1
+    obstacle_margin: float = 0.02
+
+
+class ThesisTasks(NamedTuple):
+    """The four equality tasks and the barriers of thesis Section 5.2-5.3."""
+
+    ee_position: EndEffectorPositionTask
+    ee_attitude: EndEffectorAttitudeTask
+    base_position: BasePositionTask
+    joint_velocity: JointVelocityTask
+    barriers: list[Barrier]
+
+
+def thesis_tasks(
+    model: AIAUV,
+    obstacles: Sequence[tuple[Sequence[float], float]] = (),
+    gains: ThesisGains | None = None,
+    actuation_barrier: bool = True,
+) -> ThesisTasks:
+    """Build the tasks and barriers of the thesis for ``model``.
+
+    Args:
+        model: The vehicle.
+        obstacles: Spheres ``(centre [m], radius [m])`` in the world frame; one
+            collision barrier each.
+        gains: Task and barrier parameters; default :class:`ThesisGains`.
+        actuation_barrier: Include the actuation-index barrier sigma_b >= sigma_min.
+    """
+    g = ThesisGains() if gains is None else gains
+    eps, w = g.epsilon, g.weights
+    barriers: list[Barrier] = [
+        SphereObstacleBarrier(c, r, g.obstacle_margin, name=f"obstacle{i + 1}", gains=g.ecbf_gains)
+        for i, (c, r) in enumerate(obstacles)
+    ]
+    if actuation_barrier:
+        barriers.append(ActuationIndexBarrier(model, g.sigma_min, gains=g.ecbf_gains))
+    barriers.append(JointLimitBarriers(model.params.joint_limits, gains=g.ecbf_gains))
+    return ThesisTasks(
+        EndEffectorPositionTask(eps[0], w[0]),
+        EndEffectorAttitudeTask(eps[1], w[1]),
+        BasePositionTask(eps[2], w[2]),
+        JointVelocityTask(model.n_joints, epsilon=eps[3], weight=w[3]),
+        barriers,
+    )
+
+
+def hierarchical_controller(model: AIAUV, tasks: ThesisTasks, **kwargs: object) -> CLFECBFController:
+    """The thesis's two-level task-priority controller (5.81)-(5.82)."""
+    level1 = [*tasks.barriers, tasks.ee_position, tasks.ee_attitude]
+    level2 = [tasks.base_position, tasks.joint_velocity]
+    return CLFECBFController(model, [level1, level2], **kwargs)
+
+
+def n_task_controller(model: AIAUV, tasks: ThesisTasks, **kwargs: object) -> CLFECBFController:
+    """The thesis's single-QP N-task controller with soft priority (5.80)."""
+    level = [*tasks.barriers, tasks.ee_position, tasks.ee_attitude, tasks.base_position,
+             tasks.joint_velocity]
+    return CLFECBFController(model, [level], **kwargs)

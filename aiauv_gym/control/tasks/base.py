@@ -1,0 +1,90 @@
+"""Equality tasks: the common verbs every task shares.
+
+An equality task is an output error y(x) of relative degree r (1 or 2) that the
+controller drives to zero through a RES-CLF (thesis 2.4.1, 5.3.4). Each task
+implements one method, :meth:`EqualityTask.output`, giving
+
+* ``y`` and (for r = 2) ``y_dot``, the transverse state eta = (y, y_dot);
+* ``jacobian`` J_y and ``drift`` d with ``y^(r) = J_y zeta_dot + d``.
+
+From those the base class derives the input-output terms A, b of
+``y^(r) = b + A u`` (3.55) and the CLF row handed to the QP (5.69)-(5.71).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import NamedTuple
+
+import numpy as np
+
+from aiauv_gym.control.clf import RESCLF
+from aiauv_gym.control.context import ControlContext
+from aiauv_gym.control.hierarchy import CLFRow
+from aiauv_gym.errors import ParameterError
+
+
+class TaskOutput(NamedTuple):
+    """A task's error and its derivative structure at one state.
+
+    Attributes:
+        y: Error. Shape (k,).
+        y_dot: Its time derivative (relative degree 2), else ``None``. Shape (k,).
+        jacobian: J_y with ``y^(r) = J_y zeta_dot + drift``. Shape (k, 6+n).
+        drift: The input-free rest of ``y^(r)``. Shape (k,).
+    """
+
+    y: np.ndarray
+    y_dot: np.ndarray | None
+    jacobian: np.ndarray
+    drift: np.ndarray
+
+
+class IOTerms(NamedTuple):
+    """Input-output terms ``y^(r) = b + A u`` (3.55) with the task's eta."""
+
+    A: np.ndarray
+    b: np.ndarray
+    eta: np.ndarray
+
+
+class EqualityTask(ABC):
+    """Base class of the equality tasks.
+
+    Args:
+        name: Label used in results and plots.
+        dim: Output dimension k.
+        relative_degree: 1 or 2.
+        epsilon: RES-CLF rate parameter eps_i (5.66); smaller is faster.
+        weight: Slack penalty w_i of the CLF row (Table 5.2).
+    """
+
+    def __init__(self, name: str, dim: int, relative_degree: int, epsilon: float, weight: float):
+        if not weight > 0:
+            raise ParameterError(f"task {name!r}: weight must be positive, got {weight}")
+        self.name = name
+        self.dim = dim
+        self.relative_degree = relative_degree
+        self.weight = float(weight)
+        self.clf = RESCLF(dim, relative_degree, epsilon)
+
+    @abstractmethod
+    def output(self, ctx: ControlContext) -> TaskOutput:
+        """Error, derivative and ``y^(r) = J_y zeta_dot + d`` at the context's state."""
+
+    def io_terms(self, ctx: ControlContext) -> IOTerms:
+        """A(x), b(x) of ``y^(r) = b + A u`` and eta = (y, y_dot) (or y)."""
+        out = self.output(ctx)
+        A, b = ctx.input_output(out.jacobian, out.drift)
+        eta = out.y if out.y_dot is None else np.concatenate([out.y, out.y_dot])
+        return IOTerms(A, b, eta)
+
+    def clf_row(self, ctx: ControlContext, io: IOTerms | None = None) -> CLFRow:
+        """The relaxed RES-CLF row L_f V + L_g V u <= -gamma/eps V + delta (5.69)."""
+        io = self.io_terms(ctx) if io is None else io
+        a, rhs = self.clf.constraint(io.eta, io.A, io.b)
+        return CLFRow(a, rhs, self.weight, self.name)
+
+    def error_norm(self, ctx: ControlContext) -> float:
+        """||y|| at the context's state."""
+        return float(np.linalg.norm(self.output(ctx).y))

@@ -1,0 +1,85 @@
+"""End-effector attitude task by quaternion error, thesis (5.39)-(5.51).
+
+The error quaternion is q~ = q_d (x) q_e* (5.40)-(5.41) and the task output its
+vector part, y = s eps~ with s = sign(eta~) so that the task always turns toward the
+nearer of the two equivalent quaternions (q and -q are the same attitude). The
+derivatives are the exact ones of that product, with world-frame angular
+velocities omega_d and omega_e:
+
+.. math::
+    \\dot{\\tilde\\epsilon} = \\tfrac12\\big[\\tilde\\eta(\\omega_d - \\omega_e)
+        - \\tilde\\epsilon \\times (\\omega_d + \\omega_e)\\big], \\quad
+    \\dot{\\tilde\\eta} = -\\tfrac12 \\tilde\\epsilon^T (\\omega_d - \\omega_e).
+
+(The thesis's (5.43) writes ``- eps~ x (omega_d - omega_e)``; it agrees with the
+above to first order near the set-point, the form here is exact for q~ = q_d (x) q_e*.)
+Differentiating once more, with omega_e_dot = R_e (dJ_e/dt zeta + J_e zeta_dot)_omega,
+
+.. math::
+    \\ddot{\\tilde\\epsilon} = -\\tfrac12(\\tilde\\eta I + S(\\tilde\\epsilon))
+        [0\\;R_e] J_e \\dot\\zeta + d.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from aiauv_gym._validation import as_vector
+from aiauv_gym.control.context import ControlContext
+from aiauv_gym.control.tasks.base import EqualityTask, TaskOutput
+from aiauv_gym.errors import NonFiniteError
+from aiauv_gym.model.rotations import quat_conjugate, quat_multiply, quat_to_rot, rot_to_quat, skew
+
+
+class EndEffectorAttitudeTask(EqualityTask):
+    """y = vector part of q_d (x) q_e*, relative degree 2 (dimensionless).
+
+    The reference is the desired quaternion q_d (scalar first) and its body-frame
+    angular velocity omega_d [rad/s] and acceleration [rad/s^2], as produced by
+    :class:`~aiauv_gym.control.reference.PoseReference`.
+    """
+
+    def __init__(self, epsilon: float = 0.2, weight: float = 60.0, name: str = "ee_attitude"):
+        super().__init__(name, 3, 2, epsilon, weight)
+        self.set_reference(np.array([1.0, 0.0, 0.0, 0.0]))
+
+    def set_reference(
+        self, quaternion: object, angular_velocity: object = None, angular_acceleration: object = None
+    ) -> None:
+        """Desired attitude q_d and its body-frame angular velocity/acceleration."""
+        q = as_vector(quaternion, 4, "quaternion")
+        norm = np.linalg.norm(q)
+        if norm < 1e-9:
+            raise NonFiniteError("desired quaternion is zero")
+        self.q_d = q / norm
+        r_d = quat_to_rot(self.q_d)
+        w = np.zeros(3) if angular_velocity is None else as_vector(angular_velocity, 3, "angular_velocity")
+        dw = (
+            np.zeros(3)
+            if angular_acceleration is None
+            else as_vector(angular_acceleration, 3, "angular_acceleration")
+        )
+        self.omega_d = r_d @ w  # world frame
+        self.omega_dot_d = r_d @ dw
+
+    def error_quaternion(self, ctx: ControlContext) -> np.ndarray:
+        """q~ = q_d (x) q_e*, sign chosen with eta~ >= 0."""
+        q_t = quat_multiply(self.q_d, quat_conjugate(rot_to_quat(ctx.ee_rotation)))
+        return q_t if q_t[0] >= 0 else -q_t
+
+    def output(self, ctx: ControlContext) -> TaskOutput:
+        """Error, derivative and second-derivative structure."""
+        q_t = self.error_quaternion(ctx)
+        eta, eps = q_t[0], q_t[1:]
+        r_e = ctx.ee_rotation
+        w_e = r_e @ ctx.ee_twist[3:]
+        w_d, dw_d = self.omega_d, self.omega_dot_d
+        s_eps = skew(eps)
+        eps_dot = 0.5 * (eta * (w_d - w_e) - s_eps @ (w_d + w_e))
+        eta_dot = -0.5 * eps @ (w_d - w_e)
+        gain = -0.5 * (eta * np.eye(3) + s_eps)
+        jac = gain @ (r_e @ ctx.ee_jacobian[3:])
+        drift = 0.5 * (eta_dot * (w_d - w_e) + eta * dw_d - np.cross(eps_dot, w_d + w_e)
+                       - s_eps @ dw_d)
+        drift = drift + gain @ (r_e @ ctx.ee_bias_acc[3:])
+        return TaskOutput(eps, eps_dot, jac, drift)

@@ -1,0 +1,39 @@
+"""End-effector position task, thesis (5.33)-(5.38)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from aiauv_gym._validation import as_vector
+from aiauv_gym.control.context import ControlContext
+from aiauv_gym.control.tasks.base import EqualityTask, TaskOutput
+
+
+class EndEffectorPositionTask(EqualityTask):
+    """y = p_e - p_d in the world frame [m], relative degree 2.
+
+    .. math::
+        \\dot y = R_e v_e - \\dot p_d, \\quad
+        \\ddot y = [R_e\\;0] (J_e \\dot\\zeta + \\dot J_e \\zeta) + R_e(\\omega_e \\times v_e)
+        - \\ddot p_d
+
+    (5.35)-(5.38), with (v_e, omega_e) = J_e zeta the end-effector body twist.
+    """
+
+    def __init__(self, epsilon: float = 1.2, weight: float = 60.0, name: str = "ee_position"):
+        super().__init__(name, 3, 2, epsilon, weight)
+        self.set_reference(np.zeros(3))
+
+    def set_reference(self, position: object, velocity: object = None, acceleration: object = None):
+        """Desired position p_d [m], velocity [m/s], acceleration [m/s^2], world frame."""
+        self.p_d = as_vector(position, 3, "position")
+        self.v_d = np.zeros(3) if velocity is None else as_vector(velocity, 3, "velocity")
+        self.a_d = np.zeros(3) if acceleration is None else as_vector(acceleration, 3, "acceleration")
+
+    def output(self, ctx: ControlContext) -> TaskOutput:
+        """Error, derivative and second-derivative structure."""
+        r_e = ctx.ee_rotation
+        v_e, w_e = ctx.ee_twist[:3], ctx.ee_twist[3:]
+        jac = r_e @ ctx.ee_jacobian[:3]
+        drift = r_e @ (ctx.ee_bias_acc[:3] + np.cross(w_e, v_e)) - self.a_d
+        return TaskOutput(ctx.ee_position - self.p_d, r_e @ v_e - self.v_d, jac, drift)
