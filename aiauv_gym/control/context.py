@@ -1,4 +1,4 @@
-"""Per-step quantities shared by every task and barrier.
+r"""Per-step quantities shared by every task and barrier.
 
 A controller step evaluates the model once (:meth:`AIAUV.terms`) and the
 end-effector kinematics once, packs them into a :class:`ControlContext`, and hands
@@ -7,8 +7,8 @@ algebra, so kinematics and dynamics are never computed twice in a step.
 
 The input enters through the generalised acceleration only,
 
-.. math:: \\dot\\zeta = a_0(x) + B_\\zeta(x) u, \\quad a_0 = -M^{-1}(C\\zeta + D\\zeta + g),
-    \\; B_\\zeta = M^{-1} B,
+.. math:: \dot\zeta = a_0(x) + B_\zeta(x) u, \quad a_0 = -M^{-1}(C\zeta + D\zeta + g),
+    \; B_\zeta = M^{-1} B,
 
 so a task whose r-th derivative is ``y^(r) = J_y zeta_dot + d`` has the
 input-output terms ``A = J_y B_zeta`` and ``b = J_y a_0 + d`` (thesis (3.55)).

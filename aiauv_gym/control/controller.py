@@ -31,7 +31,13 @@ from aiauv_gym.control.barriers import (
     SphereObstacleBarrier,
 )
 from aiauv_gym.control.context import ControlContext, build_context
-from aiauv_gym.control.hierarchy import HierarchicalQP, HierarchyResult, Level, LevelShape, Objective
+from aiauv_gym.control.hierarchy import (
+    HierarchicalQP,
+    HierarchyResult,
+    Level,
+    LevelShape,
+    Objective,
+)
 from aiauv_gym.control.qp import DEFAULT_BACKEND
 from aiauv_gym.control.tasks import (
     BasePositionTask,
@@ -109,8 +115,14 @@ class CLFECBFController:
         self.du_max = float(du_max)
         self.regularization = float(regularization)
         shapes = [self._shape(level) for level in self.levels]
-        self.qp = HierarchicalQP(model.n_inputs, shapes, self.u_max, self.du_max, backend=backend,
-                                 raise_on_failure=raise_on_failure)
+        self.qp = HierarchicalQP(
+            model.n_inputs,
+            shapes,
+            self.u_max,
+            self.du_max,
+            backend=backend,
+            raise_on_failure=raise_on_failure,
+        )
         self.u_prev = np.zeros(model.n_inputs)
 
     @staticmethod
@@ -237,7 +249,9 @@ def thesis_tasks(
     )
 
 
-def hierarchical_controller(model: AIAUV, tasks: ThesisTasks, **kwargs: object) -> CLFECBFController:
+def hierarchical_controller(
+    model: AIAUV, tasks: ThesisTasks, **kwargs: object
+) -> CLFECBFController:
     """The thesis's two-level task-priority controller (5.81)-(5.82)."""
     level1 = [*tasks.barriers, tasks.ee_position, tasks.ee_attitude]
     level2 = [tasks.base_position, tasks.joint_velocity]
@@ -246,6 +260,11 @@ def hierarchical_controller(model: AIAUV, tasks: ThesisTasks, **kwargs: object) 
 
 def n_task_controller(model: AIAUV, tasks: ThesisTasks, **kwargs: object) -> CLFECBFController:
     """The thesis's single-QP N-task controller with soft priority (5.80)."""
-    level = [*tasks.barriers, tasks.ee_position, tasks.ee_attitude, tasks.base_position,
-             tasks.joint_velocity]
+    level = [
+        *tasks.barriers,
+        tasks.ee_position,
+        tasks.ee_attitude,
+        tasks.base_position,
+        tasks.joint_velocity,
+    ]
     return CLFECBFController(model, [level], **kwargs)

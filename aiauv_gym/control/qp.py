@@ -31,14 +31,22 @@ Backends of :class:`DenseQP` (one persistent solver per problem size):
   backend, and the result says ``backend="daqp->clarabel"``. This guards against
   the rare degenerate QP that DAQP wrongly declares infeasible.
 
-Choice of the default (measured by ``benchmarks/bench_qp.py``, 3000 random QPs
-of the thesis size, 19 variables and 22 rows plus the box, one CPU core):
-DAQP warm-started took a median of about 0.03 ms per solve against about
-0.4 ms for persistent Clarabel, 1.2 ms for cvxpy with Parameters and 4.6 ms for
-cvxpy rebuilt every step, and every answer matched cvxpy's objective to better
-than 1e-6 relative with constraint violation below 1e-7. With the Clarabel
-fallback it is also as robust as Clarabel, so :data:`DEFAULT_BACKEND` is
-``"daqp"``.
+Solver answers are accepted only if finite and within :data:`FEASIBILITY_TOL` in
+:meth:`QPProblem.scaled_violation` (rows scaled by :math:`1 + |b_i|`); Clarabel runs
+with tolerances :data:`CLARABEL_TOL` = 1e-9, because the hierarchy's carried rows
+have right-hand sides of order 1e3 and leave a very thin feasible set.
+
+Choice of the default (``benchmarks/bench_qp.py``, 3000 random feasible QPs of the
+thesis size, 19 variables, 22 rows plus the box, one shared x86_64 core): median
+per solve 0.10 ms for DAQP warm-started (p95 0.17 ms), 0.48 ms for persistent
+Clarabel, 2.0 ms for cvxpy with Parameters and 5.0 ms for cvxpy rebuilt each
+solve. All four agreed on the objective to 1.3e-8 relative; the largest absolute
+violation was 3e-13 for DAQP and 7e-8 for Clarabel; no DAQP fallback was needed.
+On the two-level hierarchy (5.81)-(5.82) DAQP took 0.33 ms per control step
+against 1.18 ms for Clarabel (and 32 ms for cvxpy rebuilt), and Clarabel missed
+the acceptance test on one degenerate level-2 QP in 3000 where DAQP did not.
+Being 5x faster, at least as accurate, and backed by Clarabel when its exit flag
+is not optimal, ``"daqp"`` is :data:`DEFAULT_BACKEND`.
 
 :func:`solve_with_cvxpy` is the readable reference (the oracle of the tests and
 benchmarks) and :class:`CvxpyParamQP` its persistent, Parameter-based variant.
@@ -55,14 +63,15 @@ import daqp
 import numpy as np
 import scipy.sparse as sp
 
-from aiauv_gym._validation import as_array, as_vector
 from aiauv_gym.errors import ConfigurationError, InputShapeError, NonFiniteError
 
 Backend = Literal["clarabel", "daqp"]
 BACKENDS: tuple[str, ...] = ("clarabel", "daqp")
 DEFAULT_BACKEND: Backend = "daqp"
 FEASIBILITY_TOL = 1e-6
-"""Largest absolute constraint violation accepted from a solver answer."""
+"""Largest :meth:`QPProblem.scaled_violation` accepted from a solver answer."""
+CLARABEL_TOL = 1e-9
+"""Clarabel's ``tol_feas``, ``tol_gap_abs`` and ``tol_gap_rel`` (its defaults are 1e-8)."""
 
 _DAQP_INF = 1e30
 _DAQP_FLAGS = {
@@ -113,10 +122,33 @@ class QPProblem(NamedTuple):
         return float(0.5 * z @ self.P @ z + self.q @ z)
 
     def violation(self, z: np.ndarray) -> float:
-        """Largest constraint violation at ``z`` (0 when feasible), in the units of ``b``."""
+        """Largest absolute constraint violation at ``z`` (0 when feasible), units of ``b``."""
         worst = max(0.0, float(np.max(self.lb - z)), float(np.max(z - self.ub)))
         if self.n_ineq:
             worst = max(worst, float(np.max(self.A @ z - self.b)))
+        return worst
+
+    def scaled_violation(self, z: np.ndarray) -> float:
+        r"""Largest violation at ``z`` with each row scaled by its right-hand side.
+
+        .. math::
+
+            \max\Big(0,\ \max_i \frac{(Az - b)_i}{1 + |b_i|},\
+            \max_j \frac{lb_j - z_j}{1 + |lb_j|},\ \max_j \frac{z_j - ub_j}{1 + |ub_j|}\Big)
+
+        (infinite bounds never count). This is the measure solver answers are
+        accepted by: a carried hierarchy row :math:`a^\top u \le a^\top u^*` with
+        :math:`|a^\top u^*| \sim 10^3` is met to the solver's relative accuracy.
+        """
+        worst = 0.0
+        if self.n_ineq:
+            worst = max(0.0, float(((self.A @ z - self.b) / (1.0 + np.abs(self.b))).max()))
+        below, above = self.lb - z, z - self.ub  # -inf where a bound is infinite
+        out = np.maximum(below, above)
+        hit = out > 0.0
+        if hit.any():
+            bound = np.where(below > 0.0, self.lb, self.ub)[hit]
+            worst = max(worst, float((out[hit] / (1.0 + np.abs(bound))).max()))
         return worst
 
 
@@ -148,14 +180,27 @@ class QPResult(NamedTuple):
     detail: str = ""
 
 
+def _finite(value: object, shape: tuple[int, ...] | None, name: str) -> np.ndarray:
+    """Return ``value`` as a finite float64 array of ``shape`` (a vector if None)."""
+    arr = np.asarray(value, dtype=np.float64)
+    if (arr.ndim != 1) if shape is None else (arr.shape != shape):
+        expected = "a vector" if shape is None else f"shape {shape}"
+        raise InputShapeError(f"{name} must have {expected}, got shape {arr.shape}")
+    if not np.isfinite(arr).all():
+        raise NonFiniteError(f"{name} contains NaN or infinite entries")
+    return arr
+
+
 def _bounds(value: object, n: int, name: str, default: float) -> np.ndarray:
     """Return a bound vector of shape (n,) that may hold infinities but no NaN."""
     if value is None:
         return np.full(n, default)
     arr = np.asarray(value, dtype=np.float64)
+    if arr.ndim == 0:
+        arr = np.full(n, float(arr))
     if arr.shape != (n,):
-        raise InputShapeError(f"{name} must have shape ({n},), got {arr.shape}")
-    if np.any(np.isnan(arr)):
+        raise InputShapeError(f"{name} must be a scalar or have shape ({n},), got {arr.shape}")
+    if np.isnan(arr).any():
         raise NonFiniteError(f"{name} contains NaN entries")
     return arr
 
@@ -177,36 +222,31 @@ def make_problem(
         q: Linear cost. Shape (n,); n is taken from it.
         A: Inequality matrix. Shape (m, n).
         b: Right-hand side. Shape (m,); m is taken from it.
-        lb: Lower bounds, shape (n,), ``-inf`` allowed; ``None`` for none.
-        ub: Upper bounds, shape (n,), ``+inf`` allowed; ``None`` for none.
+        lb: Lower bounds, shape (n,) or a scalar, ``-inf`` allowed; ``None`` for none.
+        ub: Upper bounds, shape (n,) or a scalar, ``+inf`` allowed; ``None`` for none.
 
     Raises:
         InputShapeError: If a shape does not match; the message names the argument.
         NonFiniteError: If P, q, A or b hold NaN/inf, or a bound holds NaN.
         ConfigurationError: If some ``lb > ub`` (an empty box).
     """
-    q_arr = np.asarray(q, dtype=np.float64)
-    if q_arr.ndim != 1:
-        raise InputShapeError(f"q must be a vector, got shape {q_arr.shape}")
-    n = q_arr.shape[0]
-    q_arr = as_vector(q_arr, n, "q")
-    b_arr = np.asarray(b, dtype=np.float64)
-    if b_arr.ndim != 1:
-        raise InputShapeError(f"b must be a vector, got shape {b_arr.shape}")
-    b_arr = as_vector(b_arr, b_arr.shape[0], "b")
-    P_arr = as_array(P, (n, n), "P")
-    A_arr = as_array(A, (b_arr.shape[0], n), "A")
+    q_arr = _finite(q, None, "q")
+    b_arr = _finite(b, None, "b")
+    n, m = q_arr.shape[0], b_arr.shape[0]
+    P_arr, A_arr = _finite(P, (n, n), "P"), _finite(A, (m, n), "A")
     lb_arr = _bounds(lb, n, "lb", -np.inf)
     ub_arr = _bounds(ub, n, "ub", np.inf)
-    if np.any(lb_arr > ub_arr):
+    if (lb_arr > ub_arr).any():
         bad = np.flatnonzero(lb_arr > ub_arr)
         raise ConfigurationError(f"lb must be <= ub; violated at indices {bad.tolist()}")
     return QPProblem(0.5 * (P_arr + P_arr.T), q_arr, A_arr, b_arr, lb_arr, ub_arr)
 
 
 def _accept(problem: QPProblem, z: np.ndarray | None, tol: float) -> bool:
-    """Return True when ``z`` is finite and violates no constraint by more than ``tol``."""
-    return z is not None and bool(np.all(np.isfinite(z))) and problem.violation(z) <= tol
+    """Return True when ``z`` is finite and its scaled violation is at most ``tol``."""
+    if z is None or z.shape != (problem.n_var,) or not np.isfinite(z).all():
+        return False
+    return problem.scaled_violation(z) <= tol
 
 
 def _failed(status: str, elapsed: float, iterations: int, backend: str, detail: str) -> QPResult:
@@ -243,6 +283,7 @@ class _ClarabelBackend:
         settings.presolve_enable = False
         settings.chordal_decomposition_enable = False
         settings.input_sparse_dropzeros = False
+        settings.tol_feas = settings.tol_gap_abs = settings.tol_gap_rel = CLARABEL_TOL
         for key, value in overrides.items():
             if not hasattr(settings, key):
                 raise ConfigurationError(f"unknown Clarabel setting {key!r}")
@@ -340,7 +381,7 @@ class DenseQP:
         n_var: Number of decision variables n (>= 1).
         n_ineq: Number of general inequality rows m (>= 0).
         backend: ``"daqp"`` (default, with Clarabel fallback) or ``"clarabel"``.
-        feas_tol: Largest constraint violation accepted from a solver answer.
+        feas_tol: Largest :meth:`QPProblem.scaled_violation` accepted from a solver answer.
         clarabel_settings: Extra ``clarabel.DefaultSettings`` attributes to set.
 
     Raises:

@@ -1,25 +1,25 @@
-"""Equations of motion of the AIAUV, thesis Section 4.3 (numba-compiled kernels).
+r"""Equations of motion of the AIAUV, thesis Section 4.3 (numba-compiled kernels).
 
 .. math::
-    \\dot\\xi = J_\\xi(q)\\zeta, \\qquad
-    M(\\theta)\\dot\\zeta + C(\\theta,\\zeta)\\zeta + D(\\theta,\\zeta)\\zeta + g(\\xi)
-    = B(\\theta) u \\quad (4.48)-(4.49)
+    \dot\xi = J_\xi(q)\zeta, \qquad
+    M(\theta)\dot\zeta + C(\theta,\zeta)\zeta + D(\theta,\zeta)\zeta + g(\xi)
+    = B(\theta) u \quad (4.48)-(4.49)
 
 with, summed over all L links,
 
 .. math::
-    M = \\sum_i J_i^T M_i J_i, \\quad
-    C = \\sum_i J_i^T M_i \\dot J_i - J_i^T W_i J_i, \\quad
-    D = \\sum_i J_i^T D_i J_i, \\quad g = \\sum_i J_i^T g_i
+    M = \sum_i J_i^T M_i J_i, \quad
+    C = \sum_i J_i^T M_i \dot J_i - J_i^T W_i J_i, \quad
+    D = \sum_i J_i^T D_i J_i, \quad g = \sum_i J_i^T g_i
 
 (4.56)-(4.65). The forward dynamics never forms M^-1 nor the C, D matrices: the
 bias ``n = C zeta + D zeta + g`` is accumulated link by link from the twists
 V_i = J_i zeta and c_i = dJ_i/dt zeta,
 
 .. math::
-    n = \\sum_i J_i^T \\big(M_i c_i - W_i V_i + D_i(V_i) V_i + g_i\\big),
-    \\qquad -W_i V_i = \\begin{bmatrix} \\omega\\times p \\\\ v\\times p + \\omega\\times h
-    \\end{bmatrix}, \\; (p, h) = M_i V_i,
+    n = \sum_i J_i^T \big(M_i c_i - W_i V_i + D_i(V_i) V_i + g_i\big),
+    \qquad -W_i V_i = \begin{bmatrix} \omega\times p \\ v\times p + \omega\times h
+    \end{bmatrix}, \; (p, h) = M_i V_i,
 
 and M zeta_dot = B u - n is solved by an LU factorisation.
 
@@ -56,7 +56,9 @@ def pack_params(params: VehicleParams) -> tuple:
         buoy = params.rho * params.link_volumes * params.gravity
         weight = params.masses * params.gravity
         f_coef = buoy - weight
-        m_coef = buoy[:, None] * params.centres_of_buoyancy - weight[:, None] * params.centres_of_gravity
+        m_coef = (
+            buoy[:, None] * params.centres_of_buoyancy - weight[:, None] * params.centres_of_gravity
+        )
     else:
         f_coef = np.zeros(n_links)
         m_coef = np.zeros((n_links, 3))
@@ -140,8 +142,9 @@ def restoring_wrench(f_coef: float, m_coef: np.ndarray, gamma: np.ndarray) -> np
 
 
 @njit(**_JIT)
-def link_bias_wrench(mi: np.ndarray, dlin: np.ndarray, dquad: np.ndarray, twist: np.ndarray,
-                     acc: np.ndarray) -> np.ndarray:
+def link_bias_wrench(
+    mi: np.ndarray, dlin: np.ndarray, dquad: np.ndarray, twist: np.ndarray, acc: np.ndarray
+) -> np.ndarray:
     """M_i c_i - W_i V_i + D_i(V_i) V_i for one link (4.60)-(4.62). Shape (6,)."""
     mom = mi @ twist
     out = mi @ acc
@@ -207,9 +210,10 @@ def actuator_matrix(jac: np.ndarray, thr_link: np.ndarray, thr_wrench: np.ndarra
 
 
 @njit(**_JIT)
-def input_force(jac: np.ndarray, thr_link: np.ndarray, thr_wrench: np.ndarray,
-                u: np.ndarray) -> np.ndarray:
-    """tau = B(theta) u without forming B. Shape (6+n,)."""
+def input_force(
+    jac: np.ndarray, thr_link: np.ndarray, thr_wrench: np.ndarray, u: np.ndarray
+) -> np.ndarray:
+    """Tau = B(theta) u without forming B. Shape (6+n,)."""
     nd = jac.shape[2]
     n = nd - 6
     p = thr_link.shape[0]
@@ -247,8 +251,9 @@ def state_derivative(x: np.ndarray, u: np.ndarray, pk: tuple) -> np.ndarray:
 
 
 @njit(**_JIT)
-def coriolis_matrix(jac: np.ndarray, djac: np.ndarray, twist: np.ndarray,
-                    mi: np.ndarray) -> np.ndarray:
+def coriolis_matrix(
+    jac: np.ndarray, djac: np.ndarray, twist: np.ndarray, mi: np.ndarray
+) -> np.ndarray:
     """C = sum_i J_i^T M_i dJ_i - J_i^T W_i J_i (4.60)-(4.61). Shape (6+n, 6+n)."""
     n_links, _, nd = jac.shape
     c = np.zeros((nd, nd))
@@ -266,8 +271,9 @@ def coriolis_matrix(jac: np.ndarray, djac: np.ndarray, twist: np.ndarray,
 
 
 @njit(**_JIT)
-def damping_matrix(jac: np.ndarray, twist: np.ndarray, dlin: np.ndarray,
-                   dquad: np.ndarray) -> np.ndarray:
+def damping_matrix(
+    jac: np.ndarray, twist: np.ndarray, dlin: np.ndarray, dquad: np.ndarray
+) -> np.ndarray:
     """D = sum_i J_i^T D_i(V_i) J_i (4.62), D_i diagonal. Shape (6+n, 6+n)."""
     n_links, _, nd = jac.shape
     d = np.zeros((nd, nd))

@@ -54,8 +54,9 @@ def bs3_step(x: np.ndarray, u: np.ndarray, h: float, pk: tuple) -> np.ndarray:
 
 
 @njit(**_JIT)
-def integrate(x: np.ndarray, u: np.ndarray, dt: float, n_sub: int, method: int,
-              pk: tuple) -> np.ndarray:
+def integrate(
+    x: np.ndarray, u: np.ndarray, dt: float, n_sub: int, method: int, pk: tuple
+) -> np.ndarray:
     """Advance x by dt [s] in ``n_sub`` equal substeps; method 0 = RK4, 1 = BS3."""
     h = dt / n_sub
     out = x.copy()

@@ -1,4 +1,4 @@
-"""Kinematics kernels of the AIAUV, thesis Section 4.2 (numba-compiled).
+r"""Kinematics kernels of the AIAUV, thesis Section 4.2 (numba-compiled).
 
 Conventions (VEHICLE.md): world frame North-West-Up; base pose (p, q) with a unit
 quaternion q = (eta, eps), scalar first; link frame i at the joint at the link's
@@ -10,11 +10,11 @@ link i + 1.
 The recursions:
 
 .. math::
-    J_0 = [I_6\\;0], \\quad J_{i+1} = \\mathrm{Ad}^{-1}(A_i) J_i + [0 \\cdots a_i \\cdots 0]
-    \\quad (4.41)-(4.43)
+    J_0 = [I_6\;0], \quad J_{i+1} = \mathrm{Ad}^{-1}(A_i) J_i + [0 \cdots a_i \cdots 0]
+    \quad (4.41)-(4.43)
 
-    \\dot J_{i+1} = -\\dot\\theta_i\\,\\mathrm{ad}(a_i) J_{i+1} + \\mathrm{Ad}^{-1}(A_i)\\dot J_i
-    \\quad (4.44)-(4.45)
+    \dot J_{i+1} = -\dot\theta_i\,\mathrm{ad}(a_i) J_{i+1} + \mathrm{Ad}^{-1}(A_i)\dot J_i
+    \quad (4.44)-(4.45)
 
 with the joint twist a_i = (0, lambda_i) (4.24). These functions take and return
 plain arrays so numba can compile them; :class:`aiauv_gym.model.AIAUV` wraps them

@@ -97,12 +97,23 @@ class VehicleParams:
         set_(self, "link_volumes", _frozen(self.link_volumes, (n_links,), "link_volumes"))
         set_(self, "joint_axes", _frozen(self.joint_axes, (n_joints, 3), "joint_axes"))
         set_(self, "joint_limits", _frozen(self.joint_limits, (n_joints, 2), "joint_limits"))
-        links = np.array(self.thruster_links, dtype=np.int64).reshape(-1)
+        raw = np.asarray(self.thruster_links, dtype=np.float64).reshape(-1)
+        if not np.all(np.isfinite(raw)) or np.any(raw != np.round(raw)):
+            raise ParameterError(f"thruster_links must be integer link indices, got {raw}")
+        links = raw.astype(np.int64)
         links.setflags(write=False)
         set_(self, "thruster_links", links)
         n_thr = links.size
-        set_(self, "thruster_directions", _frozen(self.thruster_directions, (n_thr, 3), "thruster_directions"))
-        set_(self, "thruster_positions", _frozen(self.thruster_positions, (n_thr, 3), "thruster_positions"))
+        set_(
+            self,
+            "thruster_directions",
+            _frozen(self.thruster_directions, (n_thr, 3), "thruster_directions"),
+        )
+        set_(
+            self,
+            "thruster_positions",
+            _frozen(self.thruster_positions, (n_thr, 3), "thruster_positions"),
+        )
         if self.link_masses is not None:
             set_(self, "link_masses", _frozen(self.link_masses, (n_links,), "link_masses"))
         for name in ("cg_offsets", "cb_offsets"):
@@ -142,8 +153,8 @@ class VehicleParams:
             "input_limit": np.array([self.input_limit]),
         }
         for name, arr in positive.items():
-            if np.any(arr <= 0):
-                raise ParameterError(f"{name} must be positive, got {arr}")
+            if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+                raise ParameterError(f"{name} must be positive and finite, got {arr}")
         nonneg = {
             "link_volumes": self.link_volumes,
             "gravity": np.array([self.gravity]),
@@ -154,8 +165,8 @@ class VehicleParams:
             "linear_damping_fraction": np.array([self.linear_damping_fraction]),
         }
         for name, arr in nonneg.items():
-            if np.any(arr < 0):
-                raise ParameterError(f"{name} must be non-negative, got {arr}")
+            if not np.all(np.isfinite(arr)) or np.any(arr < 0):
+                raise ParameterError(f"{name} must be non-negative and finite, got {arr}")
         for name in ("joint_axes", "thruster_directions"):
             norms = np.linalg.norm(getattr(self, name), axis=1)
             if np.any(np.abs(norms - 1.0) > 1e-9):
@@ -199,10 +210,10 @@ class VehicleParams:
 
     @property
     def rigid_mass_matrices(self) -> np.ndarray:
-        """Rigid-body spatial inertia M_R,i about the link origin, eq. (4.58). Shape (L, 6, 6).
+        r"""Rigid-body spatial inertia M_R,i about the link origin, eq. (4.58). Shape (L, 6, 6).
 
-        .. math:: M_{R,i} = \\begin{bmatrix} m I & -m S(r_g) \\\\ m S(r_g) &
-            I_{cg} - m S(r_g)^2 \\end{bmatrix}
+        .. math:: M_{R,i} = \begin{bmatrix} m I & -m S(r_g) \\ m S(r_g) &
+            I_{cg} - m S(r_g)^2 \end{bmatrix}
         """
         out = np.zeros((self.n_links, 6, 6))
         for i, (m, rg, icg) in enumerate(
@@ -217,7 +228,7 @@ class VehicleParams:
 
     @property
     def added_mass_matrices(self) -> np.ndarray:
-        """Added mass M_A,i of a slender cylinder about the link origin, eq. (4.59). Shape (L, 6, 6).
+        """Added mass M_A,i of a slender cylinder about the link origin (4.59). Shape (L, 6, 6).
 
         Zero when ``added_mass`` is off.
         """
@@ -361,7 +372,9 @@ class VehicleParams:
             link_lengths=[0.4] * n_links,
             link_volumes=[0.4 * np.pi * 0.085**2] * n_links,
             radius=0.085,
-            joint_axes=[[0.0, 0.0, 1.0] if j % 2 == 0 else [0.0, 1.0, 0.0] for j in range(n_joints)],
+            joint_axes=[
+                [0.0, 0.0, 1.0] if j % 2 == 0 else [0.0, 1.0, 0.0] for j in range(n_joints)
+            ],
             joint_limits=[[-np.deg2rad(60.0), np.deg2rad(60.0)]] * n_joints,
             thruster_links=links,
             thruster_directions=dirs,

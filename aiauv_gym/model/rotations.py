@@ -31,8 +31,9 @@ def rot_to_quat(r: np.ndarray) -> np.ndarray:
     k = int(np.argmax(cand))
     if k == 0:
         s = 2.0 * np.sqrt(1.0 + tr)
-        q = np.array([0.25 * s, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s,
-                      (r[1, 0] - r[0, 1]) / s])
+        q = np.array(
+            [0.25 * s, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s]
+        )
     else:
         i, j, m = k - 1, k % 3, (k + 1) % 3
         s = 2.0 * np.sqrt(1.0 + r[i, i] - r[j, j] - r[m, m])
@@ -52,5 +53,11 @@ def quat_from_axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
     return np.concatenate([[np.cos(angle / 2.0)], np.sin(angle / 2.0) * axis])
 
 
-__all__ = ["quat_conjugate", "quat_from_axis_angle", "quat_multiply", "quat_to_rot", "rot_to_quat",
-           "skew"]
+__all__ = [
+    "quat_conjugate",
+    "quat_from_axis_angle",
+    "quat_multiply",
+    "quat_to_rot",
+    "rot_to_quat",
+    "skew",
+]

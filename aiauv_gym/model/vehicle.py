@@ -138,8 +138,9 @@ class AIAUV:
     def split_state(self, x: np.ndarray) -> StateView:
         """Named views (p, q, theta, v, omega, theta_dot) into a state vector."""
         n = self.n_joints
-        return StateView(x[0:3], x[3:7], x[7 : 7 + n], x[7 + n : 10 + n], x[10 + n : 13 + n],
-                         x[13 + n :])
+        return StateView(
+            x[0:3], x[3:7], x[7 : 7 + n], x[7 + n : 10 + n], x[10 + n : 13 + n], x[13 + n :]
+        )
 
     def initial_state(
         self,
@@ -152,12 +153,14 @@ class AIAUV:
         n = self.n_joints
         theta = np.zeros(n) if theta is None else theta
         zeta = np.zeros(self.n_dof) if zeta is None else zeta
-        x = np.concatenate([
-            as_vector(p, 3, "p"),
-            as_vector(q, 4, "q"),
-            as_vector(theta, n, "theta"),
-            as_vector(zeta, self.n_dof, "zeta"),
-        ])
+        x = np.concatenate(
+            [
+                as_vector(p, 3, "p"),
+                as_vector(q, 4, "q"),
+                as_vector(theta, n, "theta"),
+                as_vector(zeta, self.n_dof, "zeta"),
+            ]
+        )
         return self.check_state(x)
 
     def check_state(self, x: object) -> np.ndarray:
@@ -199,7 +202,7 @@ class AIAUV:
         return out
 
     def link_jacobians(self, theta: object) -> np.ndarray:
-        """Body Jacobians J_i with V_i = J_i zeta (4.41)-(4.43). Shape (L, 6, 6+n), rows [v; omega]."""
+        """Body Jacobians J_i, V_i = J_i zeta (4.41)-(4.43). Shape (L, 6, 6+n), rows [v; omega]."""
         return kin.link_jacobians(self._pk[0], self._pk[1], self._rots(theta))
 
     def link_jacobian_derivatives(self, theta: object, theta_dot: object) -> np.ndarray:
@@ -231,7 +234,10 @@ class AIAUV:
     def kinematic_jacobian(self, q: object) -> np.ndarray:
         """J_xi(q) of (4.7)-(4.10): xi_dot = J_xi zeta. Shape (7+n, 6+n)."""
         quat = as_vector(q, 4, "q")
-        quat = quat / np.linalg.norm(quat)
+        norm = float(np.linalg.norm(quat))
+        if norm < 1e-6:
+            raise NonFiniteError(f"quaternion q is (near) zero: norm {norm:.3g}")
+        quat = quat / norm
         out = np.zeros((self.n_config, self.n_dof))
         out[:3, :3] = kin.quat_to_rot(quat)
         out[3:7, 3:6] = kin.quat_rate_matrix(quat)
@@ -262,7 +268,7 @@ class AIAUV:
         return dyn.damping_matrix(jac, twist, self._pk[3], self._pk[4])
 
     def restoring_forces(self, xi: object) -> np.ndarray:
-        """Generalised gravity and buoyancy g(xi) (4.63)-(4.65), left-hand-side sign. Shape (6+n,)."""
+        """Generalised gravity and buoyancy g(xi) (4.63)-(4.65), left-hand side. Shape (6+n,)."""
         xi = self._check_config(xi)
         x = np.concatenate([xi, np.zeros(self.n_dof)])
         return dyn.generalized_terms(x, self._pk)[1]  # at zeta = 0 the bias is g(xi) alone
@@ -307,13 +313,13 @@ class AIAUV:
         if not (dt > 0 and math.isfinite(dt)):
             raise ConfigurationError(f"dt must be positive and finite, got {dt}")
         n_sub = max(1, math.ceil(dt / self.max_substep - 1e-9))
-        out = integ.integrate(self.check_state(x), self._check_input(u), float(dt), n_sub,
-                              self._method, self._pk)
+        x, u = self.check_state(x), self._check_input(u)
+        try:
+            out = integ.integrate(x, u, float(dt), n_sub, self._method, self._pk)
+        except np.linalg.LinAlgError as err:  # NaN reached the solve of a later substep
+            raise _diverged(dt, n_sub) from err
         if not np.all(np.isfinite(out)):
-            raise NonFiniteError(
-                f"integration diverged (non-finite state) over dt={dt} with {n_sub} substeps; "
-                "reduce max_substep"
-            )
+            raise _diverged(dt, n_sub)
         return out
 
     # ------------------------------------------------------------- energies
@@ -334,3 +340,10 @@ class AIAUV:
         rot = kin.quat_to_rot(x[3:7] / np.linalg.norm(x[3:7]))
         linear = rot @ h[:3]
         return linear, rot @ h[3:6] + np.cross(x[:3], linear)
+
+
+def _diverged(dt: float, n_sub: int) -> NonFiniteError:
+    return NonFiniteError(
+        f"integration diverged (non-finite state) over dt={dt} with {n_sub} substeps; "
+        "reduce max_substep"
+    )

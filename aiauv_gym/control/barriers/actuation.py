@@ -1,12 +1,12 @@
-"""Actuator singularity avoidance, thesis (5.13)-(5.19), h_2.
+r"""Actuator singularity avoidance, thesis (5.13)-(5.19), h_2.
 
 h = sigma_b(theta) - sigma_b,min with the actuation index sigma_b = det(B B^T).
 Its exact gradient and Hessian in theta come from
 :func:`aiauv_gym.model.actuation.actuation_index_kernel` (analytic derivatives of
 B(theta), no look-up table), so
 
-.. math:: \\dot h = \\nabla\\sigma_b^T \\dot\\theta, \\quad
-    \\ddot h = \\nabla\\sigma_b^T \\ddot\\theta + \\dot\\theta^T \\nabla^2\\sigma_b \\dot\\theta.
+.. math:: \dot h = \nabla\sigma_b^T \dot\theta, \quad
+    \ddot h = \nabla\sigma_b^T \ddot\theta + \dot\theta^T \nabla^2\sigma_b \dot\theta.
 """
 
 from __future__ import annotations
@@ -28,8 +28,14 @@ class ActuationIndexBarrier(Barrier):
         sigma_min: Smallest allowed actuation index (thesis: 0.1).
     """
 
-    def __init__(self, model: AIAUV, sigma_min: float = 0.1, name: str = "actuation_index",
-                 gains: tuple[float, float] = (3.0, 4.0), slack_weight: float | None = None):
+    def __init__(
+        self,
+        model: AIAUV,
+        sigma_min: float = 0.1,
+        name: str = "actuation_index",
+        gains: tuple[float, float] = (3.0, 4.0),
+        slack_weight: float | None = None,
+    ):
         super().__init__([name], gains, slack_weight)
         if not (sigma_min >= 0 and np.isfinite(sigma_min)):
             raise ParameterError(f"sigma_min must be >= 0, got {sigma_min}")
@@ -42,5 +48,9 @@ class ActuationIndexBarrier(Barrier):
         rate = ctx.zeta[6:]
         jac = np.zeros((1, ctx.n_dof))
         jac[0, 6:] = grad
-        return BarrierOutput(np.array([sigma - self.sigma_min]), np.array([grad @ rate]), jac,
-                             np.array([rate @ hess @ rate]))
+        return BarrierOutput(
+            np.array([sigma - self.sigma_min]),
+            np.array([grad @ rate]),
+            jac,
+            np.array([rate @ hess @ rate]),
+        )

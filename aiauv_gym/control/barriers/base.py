@@ -1,4 +1,4 @@
-"""Set-based tasks as exponential control barrier functions (thesis 2.5.1, 5.2.4).
+r"""Set-based tasks as exponential control barrier functions (thesis 2.5.1, 5.2.4).
 
 A barrier is a function h(x) of the configuration, safe where h >= 0, of relative
 degree 2. Each barrier class implements one method, :meth:`Barrier.output`, giving
@@ -6,7 +6,7 @@ h, h_dot and ``h_ddot = J_h zeta_dot + d``; the base class turns that into the E
 row (5.28)-(5.32)
 
 .. math::
-    L_f^2 h + L_g L_f h\\, u \\ge -K_\\alpha \\xi, \\quad \\xi = (h, \\dot h),
+    L_f^2 h + L_g L_f h\, u \ge -K_\alpha \xi, \quad \xi = (h, \dot h),
 
 i.e. ``a . u >= b`` with ``a = J_h M^-1 B`` and
 ``b = -(J_h a_0 + d) - k_0 h - k_1 h_dot``. ``K_alpha = (k_0, k_1)`` are the
@@ -53,8 +53,12 @@ class Barrier(ABC):
             rows soft (lower-priority set-based tasks, (3.65)).
     """
 
-    def __init__(self, names: list[str], gains: tuple[float, float] = (3.0, 4.0),
-                 slack_weight: float | None = None):
+    def __init__(
+        self,
+        names: list[str],
+        gains: tuple[float, float] = (3.0, 4.0),
+        slack_weight: float | None = None,
+    ):
         k0, k1 = (float(g) for g in gains)
         if k0 <= 0 or k1 <= 0:
             raise ParameterError(f"ECBF gains must be positive, got {gains}")
@@ -74,7 +78,7 @@ class Barrier(ABC):
         """Values and derivative structure at the context's state."""
 
     def values(self, ctx: ControlContext) -> np.ndarray:
-        """h at the context's state. Shape (k,)."""
+        """H at the context's state. Shape (k,)."""
         return self.output(ctx).h
 
     def rows(self, ctx: ControlContext, out: BarrierOutput | None = None) -> list[BarrierRow]:
@@ -83,5 +87,7 @@ class Barrier(ABC):
         a, lf2 = ctx.input_output(out.jacobian, out.drift)
         k0, k1 = self.gains
         b = -lf2 - k0 * out.h - k1 * out.h_dot
-        return [BarrierRow(a[i], float(b[i]), self.slack_weight, self.names[i])
-                for i in range(self.size)]
+        return [
+            BarrierRow(a[i], float(b[i]), self.slack_weight, self.names[i])
+            for i in range(self.size)
+        ]

@@ -20,14 +20,20 @@ class JointLimitBarriers(Barrier):
         limits: Lower and upper limit per joint [rad]. Shape (n, 2).
     """
 
-    def __init__(self, limits: object, gains: tuple[float, float] = (3.0, 4.0),
-                 slack_weight: float | None = None):
+    def __init__(
+        self,
+        limits: object,
+        gains: tuple[float, float] = (3.0, 4.0),
+        slack_weight: float | None = None,
+    ):
         lim = np.asarray(limits, dtype=float)
         lim = as_array(lim, (lim.shape[0], 2) if lim.ndim == 2 else (-1, 2), "joint limits")
         if np.any(lim[:, 0] >= lim[:, 1]):
             raise ParameterError(f"joint limits need lower < upper, got {lim}")
         n = lim.shape[0]
-        names = [f"joint{i + 1}_lower" for i in range(n)] + [f"joint{i + 1}_upper" for i in range(n)]
+        names = [f"joint{i + 1}_lower" for i in range(n)] + [
+            f"joint{i + 1}_upper" for i in range(n)
+        ]
         super().__init__(names, gains, slack_weight)
         self.limits = lim
         self.n_joints = n

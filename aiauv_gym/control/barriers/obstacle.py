@@ -11,12 +11,12 @@ from aiauv_gym.errors import ParameterError
 
 
 class SphereObstacleBarrier(Barrier):
-    """h = ||p_e - c|| - (r + margin) >= 0: the end-effector stays outside a sphere.
+    r"""h = ||p_e - c|| - (r + margin) >= 0: the end-effector stays outside a sphere.
 
     With n = (p_e - c)/||p_e - c|| and p_e_dot = R_e v_e (world frame),
 
-    .. math:: \\dot h = n^T \\dot p_e, \\quad
-        \\ddot h = n^T \\ddot p_e + \\frac{\\|\\dot p_e\\|^2 - (n^T \\dot p_e)^2}{\\|p_e - c\\|}.
+    .. math:: \dot h = n^T \dot p_e, \quad
+        \ddot h = n^T \ddot p_e + \frac{\|\dot p_e\|^2 - (n^T \dot p_e)^2}{\|p_e - c\|}.
 
     Args:
         center: Sphere centre, world frame [m]. Shape (3,).
@@ -25,19 +25,27 @@ class SphereObstacleBarrier(Barrier):
         name: Label of the barrier.
     """
 
-    def __init__(self, center: object, radius: float, margin: float = 0.02,
-                 name: str = "obstacle", gains: tuple[float, float] = (3.0, 4.0),
-                 slack_weight: float | None = None):
+    def __init__(
+        self,
+        center: object,
+        radius: float,
+        margin: float = 0.02,
+        name: str = "obstacle",
+        gains: tuple[float, float] = (3.0, 4.0),
+        slack_weight: float | None = None,
+    ):
         super().__init__([name], gains, slack_weight)
         self.center = as_vector(center, 3, "obstacle center")
         if not (radius > 0 and margin >= 0 and np.isfinite(radius + margin)):
-            raise ParameterError(f"obstacle radius must be > 0 and margin >= 0, got {radius}, {margin}")
+            raise ParameterError(
+                f"obstacle radius must be > 0 and margin >= 0, got {radius}, {margin}"
+            )
         self.radius = float(radius)
         self.margin = float(margin)
 
     @property
     def clearance(self) -> float:
-        """r + margin [m], the smallest allowed distance from the centre."""
+        """R + margin [m], the smallest allowed distance from the centre."""
         return self.radius + self.margin
 
     def output(self, ctx: ControlContext) -> BarrierOutput:
@@ -53,5 +61,9 @@ class SphereObstacleBarrier(Barrier):
         jac = n @ (r_e @ ctx.ee_jacobian[:3])
         drift = n @ (r_e @ (ctx.ee_bias_acc[:3] + np.cross(w_e, v_e)))
         drift += (p_dot @ p_dot - (n @ p_dot) ** 2) / dist
-        return BarrierOutput(np.array([dist - self.clearance]), np.array([n @ p_dot]),
-                             jac[None, :], np.array([drift]))
+        return BarrierOutput(
+            np.array([dist - self.clearance]),
+            np.array([n @ p_dot]),
+            jac[None, :],
+            np.array([drift]),
+        )

@@ -9,6 +9,15 @@ implements one method, :meth:`EqualityTask.output`, giving
 
 From those the base class derives the input-output terms A, b of
 ``y^(r) = b + A u`` (3.55) and the CLF row handed to the QP (5.69)-(5.71).
+
+Normalised CLF rows (default, a deviation from the thesis's literal (5.69)):
+the row ``L_f V + L_g V u <= -gamma/eps V + delta`` is divided by
+``max(V, value_floor)``, so it reads ``V_dot / V <= -gamma/eps + delta'``. The slack
+then measures a shortfall in the *relative* decay rate and the penalty ``w delta'^2``
+means the same at every error size. With the raw row the slack of a small error is
+tiny in absolute terms (V is quadratic in the error), the penalty vanishes, and the
+error stalls at centimetres (measured in ``docs/controller.md``). The feasible set of
+``u`` for ``delta = 0`` is unchanged; pass ``normalize=False`` for the literal row.
 """
 
 from __future__ import annotations
@@ -57,15 +66,30 @@ class EqualityTask(ABC):
         relative_degree: 1 or 2.
         epsilon: RES-CLF rate parameter eps_i (5.66); smaller is faster.
         weight: Slack penalty w_i of the CLF row (Table 5.2).
+        normalize: Divide the CLF row by max(V, value_floor) (see the module docstring).
+        value_floor: Smallest V used in the normalisation.
     """
 
-    def __init__(self, name: str, dim: int, relative_degree: int, epsilon: float, weight: float):
+    def __init__(
+        self,
+        name: str,
+        dim: int,
+        relative_degree: int,
+        epsilon: float,
+        weight: float,
+        normalize: bool = True,
+        value_floor: float = 1e-6,
+    ):
         if not weight > 0:
             raise ParameterError(f"task {name!r}: weight must be positive, got {weight}")
         self.name = name
         self.dim = dim
         self.relative_degree = relative_degree
+        if not value_floor > 0:
+            raise ParameterError(f"task {name!r}: value_floor must be positive, got {value_floor}")
         self.weight = float(weight)
+        self.normalize = bool(normalize)
+        self.value_floor = float(value_floor)
         self.clf = RESCLF(dim, relative_degree, epsilon)
 
     @abstractmethod
@@ -83,6 +107,9 @@ class EqualityTask(ABC):
         """The relaxed RES-CLF row L_f V + L_g V u <= -gamma/eps V + delta (5.69)."""
         io = self.io_terms(ctx) if io is None else io
         a, rhs = self.clf.constraint(io.eta, io.A, io.b)
+        if self.normalize:
+            scale = 1.0 / max(self.clf.value(io.eta), self.value_floor)
+            a, rhs = a * scale, rhs * scale
         return CLFRow(a, rhs, self.weight, self.name)
 
     def error_norm(self, ctx: ControlContext) -> float:

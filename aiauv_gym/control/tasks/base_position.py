@@ -10,10 +10,10 @@ from aiauv_gym.control.tasks.base import EqualityTask, TaskOutput
 
 
 class BasePositionTask(EqualityTask):
-    """y = p_b - p_b,d in the world frame [m], relative degree 2.
+    r"""y = p_b - p_b,d in the world frame [m], relative degree 2.
 
-    .. math:: \\dot y = R_b v_b - \\dot p_d, \\quad
-        \\ddot y = [R_b\\;0]\\dot\\zeta + R_b(\\omega_b \\times v_b) - \\ddot p_d
+    .. math:: \dot y = R_b v_b - \dot p_d, \quad
+        \ddot y = [R_b\;0]\dot\zeta + R_b(\omega_b \times v_b) - \ddot p_d
     """
 
     def __init__(self, epsilon: float = 1.2, weight: float = 10.0, name: str = "base_position"):
@@ -24,7 +24,9 @@ class BasePositionTask(EqualityTask):
         """Desired base position [m], velocity [m/s], acceleration [m/s^2], world frame."""
         self.p_d = as_vector(position, 3, "position")
         self.v_d = np.zeros(3) if velocity is None else as_vector(velocity, 3, "velocity")
-        self.a_d = np.zeros(3) if acceleration is None else as_vector(acceleration, 3, "acceleration")
+        self.a_d = (
+            np.zeros(3) if acceleration is None else as_vector(acceleration, 3, "acceleration")
+        )
 
     def output(self, ctx: ControlContext) -> TaskOutput:
         """Error, derivative and second-derivative structure."""

@@ -1,4 +1,4 @@
-"""End-effector attitude task by quaternion error, thesis (5.39)-(5.51).
+r"""End-effector attitude task by quaternion error, thesis (5.39)-(5.51).
 
 The error quaternion is q~ = q_d (x) q_e* (5.40)-(5.41) and the task output its
 vector part, y = s eps~ with s = sign(eta~) so that the task always turns toward the
@@ -7,17 +7,17 @@ derivatives are the exact ones of that product, with world-frame angular
 velocities omega_d and omega_e:
 
 .. math::
-    \\dot{\\tilde\\epsilon} = \\tfrac12\\big[\\tilde\\eta(\\omega_d - \\omega_e)
-        - \\tilde\\epsilon \\times (\\omega_d + \\omega_e)\\big], \\quad
-    \\dot{\\tilde\\eta} = -\\tfrac12 \\tilde\\epsilon^T (\\omega_d - \\omega_e).
+    \dot{\tilde\epsilon} = \tfrac12\big[\tilde\eta(\omega_d - \omega_e)
+        - \tilde\epsilon \times (\omega_d + \omega_e)\big], \quad
+    \dot{\tilde\eta} = -\tfrac12 \tilde\epsilon^T (\omega_d - \omega_e).
 
 (The thesis's (5.43) writes ``- eps~ x (omega_d - omega_e)``; it agrees with the
 above to first order near the set-point, the form here is exact for q~ = q_d (x) q_e*.)
 Differentiating once more, with omega_e_dot = R_e (dJ_e/dt zeta + J_e zeta_dot)_omega,
 
 .. math::
-    \\ddot{\\tilde\\epsilon} = -\\tfrac12(\\tilde\\eta I + S(\\tilde\\epsilon))
-        [0\\;R_e] J_e \\dot\\zeta + d.
+    \ddot{\tilde\epsilon} = -\tfrac12(\tilde\eta I + S(\tilde\epsilon))
+        [0\;R_e] J_e \dot\zeta + d.
 """
 
 from __future__ import annotations
@@ -44,7 +44,10 @@ class EndEffectorAttitudeTask(EqualityTask):
         self.set_reference(np.array([1.0, 0.0, 0.0, 0.0]))
 
     def set_reference(
-        self, quaternion: object, angular_velocity: object = None, angular_acceleration: object = None
+        self,
+        quaternion: object,
+        angular_velocity: object = None,
+        angular_acceleration: object = None,
     ) -> None:
         """Desired attitude q_d and its body-frame angular velocity/acceleration."""
         q = as_vector(quaternion, 4, "quaternion")
@@ -53,7 +56,11 @@ class EndEffectorAttitudeTask(EqualityTask):
             raise NonFiniteError("desired quaternion is zero")
         self.q_d = q / norm
         r_d = quat_to_rot(self.q_d)
-        w = np.zeros(3) if angular_velocity is None else as_vector(angular_velocity, 3, "angular_velocity")
+        w = (
+            np.zeros(3)
+            if angular_velocity is None
+            else as_vector(angular_velocity, 3, "angular_velocity")
+        )
         dw = (
             np.zeros(3)
             if angular_acceleration is None
@@ -79,7 +86,8 @@ class EndEffectorAttitudeTask(EqualityTask):
         eta_dot = -0.5 * eps @ (w_d - w_e)
         gain = -0.5 * (eta * np.eye(3) + s_eps)
         jac = gain @ (r_e @ ctx.ee_jacobian[3:])
-        drift = 0.5 * (eta_dot * (w_d - w_e) + eta * dw_d - np.cross(eps_dot, w_d + w_e)
-                       - s_eps @ dw_d)
+        drift = 0.5 * (
+            eta_dot * (w_d - w_e) + eta * dw_d - np.cross(eps_dot, w_d + w_e) - s_eps @ dw_d
+        )
         drift = drift + gain @ (r_e @ ctx.ee_bias_acc[3:])
         return TaskOutput(eps, eps_dot, jac, drift)

@@ -10,12 +10,12 @@ from aiauv_gym.control.tasks.base import EqualityTask, TaskOutput
 
 
 class EndEffectorPositionTask(EqualityTask):
-    """y = p_e - p_d in the world frame [m], relative degree 2.
+    r"""y = p_e - p_d in the world frame [m], relative degree 2.
 
     .. math::
-        \\dot y = R_e v_e - \\dot p_d, \\quad
-        \\ddot y = [R_e\\;0] (J_e \\dot\\zeta + \\dot J_e \\zeta) + R_e(\\omega_e \\times v_e)
-        - \\ddot p_d
+        \dot y = R_e v_e - \dot p_d, \quad
+        \ddot y = [R_e\;0] (J_e \dot\zeta + \dot J_e \zeta) + R_e(\omega_e \times v_e)
+        - \ddot p_d
 
     (5.35)-(5.38), with (v_e, omega_e) = J_e zeta the end-effector body twist.
     """
@@ -28,7 +28,9 @@ class EndEffectorPositionTask(EqualityTask):
         """Desired position p_d [m], velocity [m/s], acceleration [m/s^2], world frame."""
         self.p_d = as_vector(position, 3, "position")
         self.v_d = np.zeros(3) if velocity is None else as_vector(velocity, 3, "velocity")
-        self.a_d = np.zeros(3) if acceleration is None else as_vector(acceleration, 3, "acceleration")
+        self.a_d = (
+            np.zeros(3) if acceleration is None else as_vector(acceleration, 3, "acceleration")
+        )
 
     def output(self, ctx: ControlContext) -> TaskOutput:
         """Error, derivative and second-derivative structure."""

@@ -38,7 +38,7 @@ class JointVelocityTask(EqualityTask):
         self.n_joints = n_joints
 
     def output(self, ctx: ControlContext) -> TaskOutput:
-        """y = J_4 zeta and y_dot = J_4 zeta_dot."""
+        """Y = J_4 zeta and y_dot = J_4 zeta_dot."""
         jac = np.zeros((self.dim, ctx.n_dof))
         jac[np.arange(self.dim), 6 + self.joints] = 1.0
         return TaskOutput(ctx.zeta[6 + self.joints], None, jac, np.zeros(self.dim))
