@@ -82,6 +82,20 @@ class CLFECBFController:
         regularization: Weight of ||u||^2 added to the objective.
         raise_on_failure: Raise :class:`~aiauv_gym.errors.QPError` instead of
             using the fallback ladder.
+        midpoint_prediction: Sampled-data compensation for a zero-order hold of
+            length ``control_period`` [s]: evaluate every task and barrier at the state
+            predicted half a period ahead under the previous input,
+            ``x_mid = step(x, u_prev, period / 2)``, instead of at the sampled x. The
+            QP then designs the input for the middle of the interval over which it
+            is held, which cuts the sampling error of the CLF and ECBF conditions
+            from first to second order in the period (the caller should give the
+            references at ``t + period / 2`` too). Off by default.
+        control_period: The hold length [s]; required with ``midpoint_prediction``.
+        rate_penalty: Weight lambda of ``lambda ||u - u_prev||^2`` added to every
+            level's objective. The thesis objective ||Au + b||^2 is nearly singular
+            in the redundant input directions, so without it the QP solution jumps
+            between equivalent inputs from one step to the next (chattering at the
+            rate bound). Zero by default (the thesis's objective).
     """
 
     def __init__(
@@ -93,7 +107,14 @@ class CLFECBFController:
         backend: str = DEFAULT_BACKEND,
         regularization: float = 1e-8,
         raise_on_failure: bool = False,
+        midpoint_prediction: bool = False,
+        control_period: float | None = None,
+        rate_penalty: float = 0.0,
     ) -> None:
+        if midpoint_prediction and not (control_period and control_period > 0):
+            raise ConfigurationError("midpoint_prediction needs a positive control_period")
+        self.midpoint_prediction = bool(midpoint_prediction)
+        self.control_period = control_period
         if not levels or any(len(level) == 0 for level in levels):
             raise ConfigurationError("need at least one level and no empty level")
         for level in levels:
@@ -114,6 +135,7 @@ class CLFECBFController:
         self.u_max = float(model.params.input_limit if u_max is None else u_max)
         self.du_max = float(du_max)
         self.regularization = float(regularization)
+        self.rate_penalty = float(rate_penalty)
         shapes = [self._shape(level) for level in self.levels]
         self.qp = HierarchicalQP(
             model.n_inputs,
@@ -170,11 +192,19 @@ class CLFECBFController:
         A = np.vstack([io.A for io in ios])
         b = np.concatenate([io.b for io in ios])
         obj = Objective.from_virtual_input(A, b)
-        return Objective(obj.H + self.regularization * np.eye(A.shape[1]), obj.c)
+        m = A.shape[1]
+        lam = self.rate_penalty
+        return Objective(
+            obj.H + (self.regularization + lam) * np.eye(m), obj.c - 2.0 * lam * self.u_prev
+        )
 
     def compute(self, x: np.ndarray, t: float = 0.0) -> ControlStep:
         """One control step at state x and time t [s]; updates the rate-bound anchor."""
-        ctx = build_context(self.model, x, t)
+        if self.midpoint_prediction:
+            half = 0.5 * self.control_period
+            ctx = build_context(self.model, self.model.step(x, self.u_prev, half), t + half)
+        else:
+            ctx = build_context(self.model, x, t)
         ios, errors, outs = {}, {}, {}
         levels = []
         for level in self.levels:
@@ -197,13 +227,19 @@ class CLFECBFController:
 
 @dataclass(frozen=True)
 class ThesisGains:
-    """RES-CLF rates and penalties (Table 5.2) and ECBF gains of the thesis scenario."""
+    """RES-CLF rates and penalties (Table 5.2) and ECBF gains of the thesis scenario.
+
+    ``tightening`` is the sampling margin of every barrier row (in each barrier's
+    units, see :class:`~aiauv_gym.control.barriers.Barrier`); the thesis has none,
+    1e-3 keeps the sampled closed loop inside the true safe set (docs/controller.md).
+    """
 
     epsilon: tuple[float, float, float, float] = (1.2, 0.2, 1.2, 0.5)
     weights: tuple[float, float, float, float] = (60.0, 60.0, 10.0, 10.0)
     ecbf_gains: tuple[float, float] = (3.0, 4.0)
     sigma_min: float = 0.1
     obstacle_margin: float = 0.02
+    tightening: float = 1e-3
 
 
 class ThesisTasks(NamedTuple):
@@ -234,12 +270,23 @@ def thesis_tasks(
     g = ThesisGains() if gains is None else gains
     eps, w = g.epsilon, g.weights
     barriers: list[Barrier] = [
-        SphereObstacleBarrier(c, r, g.obstacle_margin, name=f"obstacle{i + 1}", gains=g.ecbf_gains)
+        SphereObstacleBarrier(
+            c,
+            r,
+            g.obstacle_margin,
+            name=f"obstacle{i + 1}",
+            gains=g.ecbf_gains,
+            tightening=g.tightening,
+        )
         for i, (c, r) in enumerate(obstacles)
     ]
     if actuation_barrier:
-        barriers.append(ActuationIndexBarrier(model, g.sigma_min, gains=g.ecbf_gains))
-    barriers.append(JointLimitBarriers(model.params.joint_limits, gains=g.ecbf_gains))
+        barriers.append(
+            ActuationIndexBarrier(model, g.sigma_min, gains=g.ecbf_gains, tightening=g.tightening)
+        )
+    barriers.append(
+        JointLimitBarriers(model.params.joint_limits, gains=g.ecbf_gains, tightening=g.tightening)
+    )
     return ThesisTasks(
         EndEffectorPositionTask(eps[0], w[0]),
         EndEffectorAttitudeTask(eps[1], w[1]),
@@ -249,17 +296,31 @@ def thesis_tasks(
     )
 
 
+#: Defaults of the ready-made controllers beyond the thesis's numbers (measured in
+#: ``docs/controller.md``): a small penalty on input changes against chattering.
+RECOMMENDED: dict[str, float] = {"rate_penalty": 1e-2}
+
+
 def hierarchical_controller(
     model: AIAUV, tasks: ThesisTasks, **kwargs: object
 ) -> CLFECBFController:
-    """The thesis's two-level task-priority controller (5.81)-(5.82)."""
+    """The thesis's two-level task-priority controller (5.81)-(5.82).
+
+    Keyword arguments go to :class:`CLFECBFController`; :data:`RECOMMENDED` fills
+    those not given.
+    """
+    kwargs = {**RECOMMENDED, **kwargs}
     level1 = [*tasks.barriers, tasks.ee_position, tasks.ee_attitude]
     level2 = [tasks.base_position, tasks.joint_velocity]
     return CLFECBFController(model, [level1, level2], **kwargs)
 
 
 def n_task_controller(model: AIAUV, tasks: ThesisTasks, **kwargs: object) -> CLFECBFController:
-    """The thesis's single-QP N-task controller with soft priority (5.80)."""
+    """The thesis's single-QP N-task controller with soft priority (5.80).
+
+    Keyword arguments as for :func:`hierarchical_controller`.
+    """
+    kwargs = {**RECOMMENDED, **kwargs}
     level = [
         *tasks.barriers,
         tasks.ee_position,

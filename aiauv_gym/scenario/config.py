@@ -57,6 +57,9 @@ class ScenarioConfig:
     reference: dict[str, float]
     segments: list[dict[str, Any]]
     base_setpoint: str | list[float] = "initial"
+    midpoint_prediction: bool = False
+    rate_penalty: float = 0.0
+    barrier_tightening: float = 0.0
     extra: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
@@ -70,7 +73,11 @@ class ScenarioConfig:
         data.update(overrides)
         known = set(cls.__dataclass_fields__) - {"extra"}
         extra = {k: data.pop(k) for k in list(data) if k not in known}
-        missing = known - set(data) - {"base_setpoint"}
+        missing = (
+            known
+            - set(data)
+            - {"base_setpoint", "midpoint_prediction", "rate_penalty", "barrier_tightening"}
+        )
         if missing:
             raise ConfigurationError(f"scenario config misses keys {sorted(missing)}")
         cfg = cls(**data, extra=extra)

@@ -79,7 +79,15 @@ def make_controller(name: str, model: AIAUV, cfg: ScenarioConfig) -> CLFECBFCont
     build = {"hierarchical": hierarchical_controller, "n_task": n_task_controller}
     if name not in build:
         raise ValueError(f"controller must be one of {CONTROLLERS}, got {name!r}")
-    return build[name](model, tasks, u_max=cfg.u_max, du_max=cfg.du_max)
+    return build[name](
+        model,
+        tasks,
+        u_max=cfg.u_max,
+        du_max=cfg.du_max,
+        midpoint_prediction=cfg.midpoint_prediction,
+        control_period=cfg.control_period,
+        rate_penalty=cfg.rate_penalty,
+    )
 
 
 def _aligned(q: np.ndarray, like: np.ndarray) -> np.ndarray:
@@ -102,6 +110,9 @@ def run_scenario(cfg: ScenarioConfig, controller: str, progress: bool = True) ->
     pose0 = model.end_effector_pose(x[: model.n_config])
     ref = PoseReference(cfg.reference["damping"], cfg.reference["natural_frequency"])
     target = ref.reset(pose0[:3, 3], rot_to_quat(pose0[:3, :3]))
+    # With midpoint prediction the tasks track the reference at t + dt/2; the
+    # filter is discretised exactly, so two half steps equal one full step.
+    lead = 0.5 * cfg.control_period if cfg.midpoint_prediction else 0.0
     n, dt = cfg.n_steps, cfg.control_period
     rows: dict[str, list] = {
         k: [] for k in ("x", "u", "pe", "qe", "pr", "sp", "sq", "seg", "h", "e", "ts", "rung")
@@ -113,6 +124,9 @@ def run_scenario(cfg: ScenarioConfig, controller: str, progress: bool = True) ->
         t = k * dt
         seg = active_setpoint(setpoints, t)
         sp = setpoints[seg]
+        logged = target
+        if lead:
+            target = ref.step(sp.position, sp.quaternion, lead)
         ctrl.task("ee_position").set_reference(
             target.position, target.velocity, target.acceleration
         )
@@ -125,7 +139,7 @@ def run_scenario(cfg: ScenarioConfig, controller: str, progress: bool = True) ->
         rows["u"].append(step.u)
         rows["pe"].append(ctx.ee_position)
         rows["qe"].append(_aligned(rot_to_quat(ctx.ee_rotation), sp.quaternion))
-        rows["pr"].append(target.position)
+        rows["pr"].append(logged.position)
         rows["sp"].append(sp.position)
         rows["sq"].append(sp.quaternion)
         rows["seg"].append(seg)
@@ -134,7 +148,7 @@ def run_scenario(cfg: ScenarioConfig, controller: str, progress: bool = True) ->
         rows["ts"].append(step.qp.solve_time_s)
         rows["rung"].append(step.qp.rung)
         x = model.step(x, step.u, dt)
-        target = ref.step(sp.position, sp.quaternion, dt)
+        target = ref.step(sp.position, sp.quaternion, dt - lead)
     wall = time.perf_counter() - start
     return ScenarioLog(
         controller=controller,

@@ -35,8 +35,9 @@ class ActuationIndexBarrier(Barrier):
         name: str = "actuation_index",
         gains: tuple[float, float] = (3.0, 4.0),
         slack_weight: float | None = None,
+        tightening: float = 0.0,
     ):
-        super().__init__([name], gains, slack_weight)
+        super().__init__([name], gains, slack_weight, tightening)
         if not (sigma_min >= 0 and np.isfinite(sigma_min)):
             raise ParameterError(f"sigma_min must be >= 0, got {sigma_min}")
         self.sigma_min = float(sigma_min)

@@ -13,6 +13,11 @@ i.e. ``a . u >= b`` with ``a = J_h M^-1 B`` and
 coefficients of the characteristic polynomial s^2 + k_1 s + k_0 of the barrier's
 closed loop: the default (3, 4) places its poles at -1 and -3 (VEHICLE.md).
 A class may hold several scalar barriers (the joint limits hold 2n).
+
+``tightening`` makes the rows enforce h >= tightening, while :meth:`values`
+and :meth:`output` keep reporting the true h. A small margin absorbs the sampling
+error of a zero-order hold (the ECBF condition holds at the sampling instants, not
+between them).
 """
 
 from __future__ import annotations
@@ -51,6 +56,7 @@ class Barrier(ABC):
         gains: K_alpha = (k_0, k_1) >= 0 (the ECBF gains on h and h_dot).
         slack_weight: ``None`` for hard rows (safety); a positive weight makes the
             rows soft (lower-priority set-based tasks, (3.65)).
+        tightening: The rows enforce h >= tightening (same units as h); default 0.
     """
 
     def __init__(
@@ -58,12 +64,16 @@ class Barrier(ABC):
         names: list[str],
         gains: tuple[float, float] = (3.0, 4.0),
         slack_weight: float | None = None,
+        tightening: float = 0.0,
     ):
         k0, k1 = (float(g) for g in gains)
         if k0 <= 0 or k1 <= 0:
             raise ParameterError(f"ECBF gains must be positive, got {gains}")
         if slack_weight is not None and not slack_weight > 0:
             raise ParameterError(f"slack_weight must be positive or None, got {slack_weight}")
+        if not (tightening >= 0 and np.isfinite(tightening)):
+            raise ParameterError(f"tightening must be >= 0, got {tightening}")
+        self.tightening = float(tightening)
         self.names = list(names)
         self.gains = (k0, k1)
         self.slack_weight = slack_weight
@@ -86,7 +96,7 @@ class Barrier(ABC):
         out = self.output(ctx) if out is None else out
         a, lf2 = ctx.input_output(out.jacobian, out.drift)
         k0, k1 = self.gains
-        b = -lf2 - k0 * out.h - k1 * out.h_dot
+        b = -lf2 - k0 * (out.h - self.tightening) - k1 * out.h_dot
         return [
             BarrierRow(a[i], float(b[i]), self.slack_weight, self.names[i])
             for i in range(self.size)

@@ -25,6 +25,7 @@ class JointLimitBarriers(Barrier):
         limits: object,
         gains: tuple[float, float] = (3.0, 4.0),
         slack_weight: float | None = None,
+        tightening: float = 0.0,
     ):
         lim = np.asarray(limits, dtype=float)
         lim = as_array(lim, (lim.shape[0], 2) if lim.ndim == 2 else (-1, 2), "joint limits")
@@ -34,7 +35,7 @@ class JointLimitBarriers(Barrier):
         names = [f"joint{i + 1}_lower" for i in range(n)] + [
             f"joint{i + 1}_upper" for i in range(n)
         ]
-        super().__init__(names, gains, slack_weight)
+        super().__init__(names, gains, slack_weight, tightening)
         self.limits = lim
         self.n_joints = n
 

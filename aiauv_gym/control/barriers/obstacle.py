@@ -33,8 +33,9 @@ class SphereObstacleBarrier(Barrier):
         name: str = "obstacle",
         gains: tuple[float, float] = (3.0, 4.0),
         slack_weight: float | None = None,
+        tightening: float = 0.0,
     ):
-        super().__init__([name], gains, slack_weight)
+        super().__init__([name], gains, slack_weight, tightening)
         self.center = as_vector(center, 3, "obstacle center")
         if not (radius > 0 and margin >= 0 and np.isfinite(radius + margin)):
             raise ParameterError(

@@ -1,4 +1,4 @@
-"""Equality tasks: the common verbs every task shares.
+r"""Equality tasks: the common verbs every task shares.
 
 An equality task is an output error y(x) of relative degree r (1 or 2) that the
 controller drives to zero through a RES-CLF (thesis 2.4.1, 5.3.4). Each task
@@ -11,13 +11,19 @@ From those the base class derives the input-output terms A, b of
 ``y^(r) = b + A u`` (3.55) and the CLF row handed to the QP (5.69)-(5.71).
 
 Normalised CLF rows (default, a deviation from the thesis's literal (5.69)):
-the row ``L_f V + L_g V u <= -gamma/eps V + delta`` is divided by
-``max(V, value_floor)``, so it reads ``V_dot / V <= -gamma/eps + delta'``. The slack
-then measures a shortfall in the *relative* decay rate and the penalty ``w delta'^2``
-means the same at every error size. With the raw row the slack of a small error is
-tiny in absolute terms (V is quadratic in the error), the penalty vanishes, and the
-error stalls at centimetres (measured in ``docs/controller.md``). The feasible set of
-``u`` for ``delta = 0`` is unchanged; pass ``normalize=False`` for the literal row.
+the row ``L_f V + L_g V u <= -gamma/eps V + delta`` is divided by ``sqrt(V)``
+(floored at ``sqrt(value_floor)``). With W = sqrt(V) it reads
+
+.. math:: \dot W \le -\tfrac{\gamma}{2\epsilon} W + \delta',
+
+a condition on a norm-like function, so the slack delta' has the units of the error
+per second and the penalty ``w delta'^2`` weighs a shortfall in convergence the same
+at every error size. With the raw row the slack of a small error is tiny in
+absolute terms (V is quadratic in the error), the penalty vanishes and the error
+stalls at centimetres (measured in ``docs/controller.md``). The set of inputs that
+meet the row with delta = 0 is unchanged. ``normalization="value"`` divides by V
+instead (a relative decay rate, more aggressive at large errors) and
+``normalization="none"`` gives the literal row.
 """
 
 from __future__ import annotations
@@ -31,6 +37,8 @@ from aiauv_gym.control.clf import RESCLF
 from aiauv_gym.control.context import ControlContext
 from aiauv_gym.control.hierarchy import CLFRow
 from aiauv_gym.errors import ParameterError
+
+NORMALIZATIONS = ("sqrt", "value", "none")
 
 
 class TaskOutput(NamedTuple):
@@ -66,7 +74,8 @@ class EqualityTask(ABC):
         relative_degree: 1 or 2.
         epsilon: RES-CLF rate parameter eps_i (5.66); smaller is faster.
         weight: Slack penalty w_i of the CLF row (Table 5.2).
-        normalize: Divide the CLF row by max(V, value_floor) (see the module docstring).
+        normalization: ``"sqrt"`` (default), ``"value"`` or ``"none"`` (see the module
+            docstring).
         value_floor: Smallest V used in the normalisation.
     """
 
@@ -77,8 +86,8 @@ class EqualityTask(ABC):
         relative_degree: int,
         epsilon: float,
         weight: float,
-        normalize: bool = True,
-        value_floor: float = 1e-6,
+        normalization: str = "sqrt",
+        value_floor: float = 1e-8,
     ):
         if not weight > 0:
             raise ParameterError(f"task {name!r}: weight must be positive, got {weight}")
@@ -88,7 +97,12 @@ class EqualityTask(ABC):
         if not value_floor > 0:
             raise ParameterError(f"task {name!r}: value_floor must be positive, got {value_floor}")
         self.weight = float(weight)
-        self.normalize = bool(normalize)
+        if normalization not in NORMALIZATIONS:
+            raise ParameterError(
+                f"task {name!r}: normalization must be one of {NORMALIZATIONS}, "
+                f"got {normalization!r}"
+            )
+        self.normalization = normalization
         self.value_floor = float(value_floor)
         self.clf = RESCLF(dim, relative_degree, epsilon)
 
@@ -107,8 +121,9 @@ class EqualityTask(ABC):
         """The relaxed RES-CLF row L_f V + L_g V u <= -gamma/eps V + delta (5.69)."""
         io = self.io_terms(ctx) if io is None else io
         a, rhs = self.clf.constraint(io.eta, io.A, io.b)
-        if self.normalize:
-            scale = 1.0 / max(self.clf.value(io.eta), self.value_floor)
+        if self.normalization != "none":
+            v = max(self.clf.value(io.eta), self.value_floor)
+            scale = 1.0 / (np.sqrt(v) if self.normalization == "sqrt" else v)
             a, rhs = a * scale, rhs * scale
         return CLFRow(a, rhs, self.weight, self.name)
 

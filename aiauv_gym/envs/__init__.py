@@ -1,0 +1,21 @@
+"""Gymnasium environments of the AIAUV: reaching and station keeping.
+
+After ``import aiauv_gym`` (which calls :func:`aiauv_gym.registration.register_envs`):
+
+>>> import gymnasium as gym
+>>> env = gym.make("aiauv_gym/AIAUVReach-v0")
+"""
+
+from aiauv_gym.envs.base import THETA0, AIAUVBaseEnv, EpisodeSpec, TargetPose, attitude_error
+from aiauv_gym.envs.reach import AIAUVReachEnv
+from aiauv_gym.envs.station_keeping import AIAUVStationKeepingEnv
+
+__all__ = [
+    "THETA0",
+    "AIAUVBaseEnv",
+    "AIAUVReachEnv",
+    "AIAUVStationKeepingEnv",
+    "EpisodeSpec",
+    "TargetPose",
+    "attitude_error",
+]

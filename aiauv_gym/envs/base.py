@@ -1,0 +1,505 @@
+"""Shared machinery of the AIAUV Gymnasium environments.
+
+:class:`AIAUVBaseEnv` owns the vehicle model, the input scaling, the input and rate
+bounds, the safety barriers (built from :mod:`aiauv_gym.control.barriers`, the same
+objects the safety filter and the QP controller use), the observation, the cost
+signal and rendering. A task subclass only says how a start state, a target and the
+obstacles are drawn (:meth:`AIAUVBaseEnv._sample_episode`), which reward terms it
+pays (:meth:`AIAUVBaseEnv._reward_terms`) and, optionally, what disturbance acts on
+the vehicle (:meth:`AIAUVBaseEnv._disturb`).
+
+Input bounds: the action ``a`` in ``[-1, 1]^15`` is scaled to the commanded input
+``u_cmd = u_max a`` (``u_max`` = the model's ``input_limit``, 50 N / 50 N m), and the
+applied input is ``u = clip(u_cmd, u_prev - du_max, u_prev + du_max)`` clipped into
+``[-u_max, u_max]``, with ``du_max = rate_limit * dt`` [N per step]. This is the very
+box of :meth:`aiauv_gym.control.hierarchy.HierarchicalQP.box`, so an input chosen by
+a QP with the same ``u_max`` and ``du_max`` passes unchanged.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, NamedTuple
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from aiauv_gym._validation import as_vector
+from aiauv_gym.control.barriers import (
+    ActuationIndexBarrier,
+    Barrier,
+    JointLimitBarriers,
+    SphereObstacleBarrier,
+)
+from aiauv_gym.control.context import ControlContext, build_context
+from aiauv_gym.errors import ConfigurationError, InputShapeError, NonFiniteError
+from aiauv_gym.model import AIAUV
+from aiauv_gym.model.rotations import quat_conjugate, quat_multiply, rot_to_quat
+
+THETA0 = np.array([np.pi / 6, 0.0] * 4)
+"""Nominal joint angles [rad] of the thesis start (actuation index about 0.21)."""
+
+
+class TargetPose(NamedTuple):
+    """End-effector target pose.
+
+    Attributes:
+        position: Desired end-effector position, NWU world frame [m]. Shape (3,).
+        quaternion: Desired attitude, unit quaternion (eta, eps), EE to world. Shape (4,).
+    """
+
+    position: np.ndarray
+    quaternion: np.ndarray
+
+
+class EpisodeSpec(NamedTuple):
+    """What a task draws at reset: start state, target and obstacles."""
+
+    state: np.ndarray
+    target: TargetPose
+    obstacles: list[tuple[np.ndarray, float]]
+
+
+def attitude_error(q_d: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+    """Vector part of q_d (x) q_e*, sign chosen with eta >= 0 (dimensionless). Shape (3,)."""
+    q_t = quat_multiply(q_d, quat_conjugate(rot_to_quat(rotation)))
+    return q_t[1:] if q_t[0] >= 0 else -q_t[1:]
+
+
+def _check_weight(value: float, name: str) -> float:
+    value = float(value)
+    if not (value >= 0 and math.isfinite(value)):
+        raise ConfigurationError(f"{name} must be a finite number >= 0, got {value}")
+    return value
+
+
+class AIAUVBaseEnv(gym.Env):
+    """Base class of the AIAUV environments (see the subclasses for the task docs).
+
+    Args:
+        render_mode: ``None``, ``"rgb_array"`` or ``"human"``.
+        dt: Control period [s].
+        max_substep: Largest integration substep of the model [s].
+        rate_limit: Input rate bound [N/s] (and [N m/s]); ``inf`` for none.
+        sigma_min: Smallest allowed actuation index det(B B^T).
+        obstacle_margin: Clearance added to the obstacle radius [m].
+        reset_margin: Every barrier must exceed this at the start state (resampled
+            otherwise).
+        terminate_on_violation: End the episode when any barrier h < 0.
+        max_joint_angle: Valid domain: |theta_i| <= this [rad].
+        max_speed: Valid domain: every entry of zeta at most this [m/s, rad/s].
+        max_distance: Valid domain: base within this distance of its start [m].
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
+
+    def __init__(
+        self,
+        render_mode: str | None = None,
+        dt: float = 0.1,
+        max_substep: float = 0.02,
+        rate_limit: float = 50.0,
+        sigma_min: float = 0.1,
+        obstacle_margin: float = 0.02,
+        reset_margin: float = 0.02,
+        terminate_on_violation: bool = False,
+        max_joint_angle: float = 2.0,
+        max_speed: float = 20.0,
+        max_distance: float = 20.0,
+    ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ConfigurationError(
+                f"render_mode must be one of {self.metadata['render_modes']} or None, "
+                f"got {render_mode!r}"
+            )
+        if not (dt > 0 and math.isfinite(dt)):
+            raise ConfigurationError(f"dt must be positive and finite, got {dt}")
+        if not rate_limit > 0:
+            raise ConfigurationError(f"rate_limit must be positive (inf allowed), got {rate_limit}")
+        self.render_mode = render_mode
+        self.dt = float(dt)
+        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.dt))}
+        self.model = AIAUV(max_substep=max_substep)
+        self.n_inputs = self.model.n_inputs
+        self.input_limit = float(self.model.params.input_limit)
+        self.rate_limit = float(rate_limit)
+        self.du_max = self.rate_limit * self.dt
+        self.sigma_min = float(sigma_min)
+        self.obstacle_margin = float(obstacle_margin)
+        self.reset_margin = float(reset_margin)
+        self.terminate_on_violation = bool(terminate_on_violation)
+        self.max_joint_angle = float(max_joint_angle)
+        self.max_speed = float(max_speed)
+        self.max_distance = float(max_distance)
+        self._static_barriers: list[Barrier] = [
+            ActuationIndexBarrier(self.model, self.sigma_min),
+            JointLimitBarriers(self.model.params.joint_limits),
+        ]
+        self.action_space = spaces.Box(-1.0, 1.0, (self.n_inputs,), np.float32)
+        self.observation_structure = self._observation_structure()
+        bound = self._observation_bound()
+        self.observation_space = spaces.Box(-bound, bound, dtype=np.float32)
+        self._renderer = None
+        self._set_episode(self._default_episode())
+
+    # ------------------------------------------------------------- layout
+    def _observation_structure(self) -> dict[str, int]:
+        n = self.model.n_joints
+        return {
+            "base_position": 3,
+            "base_quaternion": 4,
+            "joint_angles": n,
+            "base_linear_velocity": 3,
+            "base_angular_velocity": 3,
+            "joint_velocities": n,
+            "ee_position_error": 3,
+            "ee_attitude_error": 3,
+            "obstacle_relative_position": 3,
+            "barrier_values": 1 + 1 + 2 * n,
+            "previous_input": self.n_inputs,
+        }
+
+    def _observation_bound(self) -> np.ndarray:
+        """Symmetric bound of every observation entry; observations are clipped to it."""
+        far = self.max_distance + 100.0
+        per_block = {
+            "base_quaternion": 1.0,
+            "joint_angles": self.max_joint_angle,
+            "base_linear_velocity": self.max_speed,
+            "base_angular_velocity": self.max_speed,
+            "joint_velocities": self.max_speed,
+            "ee_attitude_error": 1.0,
+            "previous_input": 1.0,
+        }
+        return np.concatenate(
+            [
+                np.full(size, per_block.get(name, far), dtype=np.float32)
+                for name, size in self.observation_structure.items()
+            ]
+        )
+
+    def _default_episode(self) -> EpisodeSpec:
+        x = self.model.initial_state(theta=THETA0)
+        pose = self.model.end_effector_pose(x[: self.model.n_config])
+        target = TargetPose(pose[:3, 3].copy(), rot_to_quat(pose[:3, :3]))
+        return EpisodeSpec(x, target, [(pose[:3, 3] + np.array([0.0, 0.0, 1.0]), 0.2)])
+
+    # ---------------------------------------------------------- properties
+    @property
+    def state(self) -> np.ndarray:
+        """Full state x (layout of :mod:`aiauv_gym.model.vehicle`), a copy. Shape (29,)."""
+        return self._x.copy()
+
+    @property
+    def obstacles(self) -> list[tuple[np.ndarray, float]]:
+        """Spheres (centre [m], radius [m]) in the world frame."""
+        return [(c.copy(), r) for c, r in self._obstacles]
+
+    @property
+    def target(self) -> TargetPose:
+        """End-effector target pose."""
+        return TargetPose(self._target.position.copy(), self._target.quaternion.copy())
+
+    @property
+    def barriers(self) -> list[Barrier]:
+        """The safety barriers: one per obstacle, actuation index, joint limits."""
+        return self._barriers
+
+    @property
+    def barrier_names(self) -> list[str]:
+        """Names of every scalar barrier, in the order of ``info["barriers"]``."""
+        return [name for b in self._barriers for name in b.names]
+
+    @property
+    def barrier_values(self) -> dict[str, float]:
+        """Every barrier value h at the current state, by name."""
+        return self._barrier_dict()
+
+    @property
+    def context(self) -> ControlContext:
+        """Model and end-effector quantities at the current state (shared with the filter)."""
+        return self._ctx
+
+    @property
+    def last_input(self) -> np.ndarray:
+        """Input applied at the previous step (the rate bound's anchor) [N, N m]. Shape (15,)."""
+        return self._u_prev.copy()
+
+    @property
+    def time(self) -> float:
+        """Time since reset [s]."""
+        return self._t
+
+    # --------------------------------------------------------------- reset
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        """Start an episode.
+
+        Args:
+            seed: Seeds ``self.np_random`` (same seed, same episode, bit for bit).
+            options: Optional overrides: ``"target"`` (a :class:`TargetPose`, a
+                ``(position, quaternion)`` pair or a position alone, keeping the
+                sampled attitude), ``"obstacles"`` (list of ``(centre, radius)``),
+                ``"state"`` (a full start state).
+
+        Raises:
+            ConfigurationError: If the (given) start state violates a barrier.
+        """
+        super().reset(seed=seed)
+        options = {} if options is None else dict(options)
+        unknown = set(options) - {"target", "obstacles", "state"}
+        if unknown:
+            raise ConfigurationError(
+                f"unknown reset options {sorted(unknown)}; use target, obstacles, state"
+            )
+        spec = self._sample_valid_episode(options)
+        self._set_episode(spec)
+        self._on_reset()
+        if self.render_mode == "human":
+            self.render()
+        return self._observation(), self._info_reset()
+
+    def _sample_valid_episode(self, options: dict[str, Any]) -> EpisodeSpec:
+        for _ in range(200):
+            spec = self._apply_options(self._sample_episode(), options)
+            values = self._values_at(spec)
+            if np.min(values) > self.reset_margin:
+                return spec
+            if "state" in options:
+                break
+        names = [n for b in self._make_barriers(spec.obstacles) for n in b.names]
+        bad = {n: float(v) for n, v in zip(names, values, strict=True) if v <= self.reset_margin}
+        raise ConfigurationError(
+            f"no start state with every barrier > reset_margin={self.reset_margin}; violated: {bad}"
+        )
+
+    def _apply_options(self, spec: EpisodeSpec, options: dict[str, Any]) -> EpisodeSpec:
+        if "state" in options:
+            spec = spec._replace(state=self.model.check_state(options["state"]))
+        if "obstacles" in options:
+            spec = spec._replace(obstacles=self._parse_obstacles(options["obstacles"]))
+        if "target" in options:
+            spec = spec._replace(target=self._parse_target(options["target"], spec.target))
+        return spec
+
+    @staticmethod
+    def _parse_obstacles(obstacles: Any) -> list[tuple[np.ndarray, float]]:
+        out = []
+        for item in obstacles:
+            centre, radius = item
+            if not float(radius) > 0:
+                raise ConfigurationError(f"obstacle radius must be positive, got {radius}")
+            out.append((as_vector(centre, 3, "obstacle centre"), float(radius)))
+        if len(out) != 1:
+            raise ConfigurationError(f"these envs hold exactly one obstacle, got {len(out)}")
+        return out
+
+    @staticmethod
+    def _parse_target(target: Any, default: TargetPose) -> TargetPose:
+        arr = np.asarray(target, dtype=object) if not isinstance(target, TargetPose) else None
+        if isinstance(target, TargetPose) or (arr is not None and arr.shape == (2,)):
+            pos, quat = target
+            quat = as_vector(quat, 4, "target quaternion")
+            norm = float(np.linalg.norm(quat))
+            if norm < 1e-9:
+                raise NonFiniteError("target quaternion is zero")
+            return TargetPose(as_vector(pos, 3, "target position"), quat / norm)
+        return TargetPose(as_vector(target, 3, "target position"), default.quaternion.copy())
+
+    def _make_barriers(self, obstacles: list[tuple[np.ndarray, float]]) -> list[Barrier]:
+        spheres: list[Barrier] = [
+            SphereObstacleBarrier(c, r, self.obstacle_margin, name=f"obstacle{i + 1}")
+            for i, (c, r) in enumerate(obstacles)
+        ]
+        return spheres + self._static_barriers
+
+    def _values_at(self, spec: EpisodeSpec) -> np.ndarray:
+        ctx = build_context(self.model, spec.state, 0.0)
+        return np.concatenate([b.values(ctx) for b in self._make_barriers(spec.obstacles)])
+
+    def _set_episode(self, spec: EpisodeSpec) -> None:
+        self._x = spec.state.copy()
+        self._target = spec.target
+        self._obstacles = [(np.asarray(c, dtype=float).copy(), float(r)) for c, r in spec.obstacles]
+        self._barriers = self._make_barriers(self._obstacles)
+        self._u_prev = np.zeros(self.n_inputs)
+        self._t = 0.0
+        self._start_position = self._x[:3].copy()
+        self._update_context()
+
+    def _update_context(self) -> None:
+        self._ctx = build_context(self.model, self._x, self._t)
+        self._h = np.concatenate([b.values(self._ctx) for b in self._barriers])
+        self._pos_err = self._ctx.ee_position - self._target.position
+        self._att_err = attitude_error(self._target.quaternion, self._ctx.ee_rotation)
+
+    # ---------------------------------------------------------------- step
+    def scale_action(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Commanded and applied input for an action, without stepping.
+
+        Returns:
+            ``(u_cmd, u)``: ``u_max * clip(action, -1, 1)`` and that input clipped into
+            the input and rate box around :attr:`last_input`. Shapes (15,).
+        """
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != (self.n_inputs,):
+            raise InputShapeError(f"action must have shape ({self.n_inputs},), got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise NonFiniteError(f"action contains NaN or infinite entries: {a}")
+        u_cmd = self.input_limit * np.clip(a, -1.0, 1.0)
+        return u_cmd, np.clip(u_cmd, *self.input_box())
+
+    def input_box(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(lo, hi)`` of the input and rate box around :attr:`last_input` [N, N m]."""
+        u_max, du = self.input_limit, self.du_max
+        lo = np.clip(self._u_prev - du, -u_max, u_max)
+        return lo, np.clip(self._u_prev + du, -u_max, u_max)
+
+    def step(self, action: np.ndarray):
+        """Apply one control period of the scaled, rate-limited input."""
+        u_cmd, u = self.scale_action(action)
+        u_before = self._u_prev
+        x_before = self._x
+        diverged = False
+        try:
+            self._x = self.model.step(self._disturb(self._x), u, self.dt)
+        except NonFiniteError:
+            diverged = True
+            self._x = x_before
+        self._t += self.dt
+        self._u_prev = u
+        self._update_context()
+        terms = self._reward_terms(u, u - u_before)
+        reward = float(sum(terms.values()))
+        out_of_domain = diverged or not self._in_domain()
+        violated = bool(np.min(self._h) < 0.0)
+        terminated = out_of_domain or (self.terminate_on_violation and violated)
+        info = self._info(terms)
+        info.update(
+            commanded_input=u_cmd,
+            applied_input=u.copy(),
+            input_clipped=bool(np.max(np.abs(u - u_cmd)) > 1e-9),
+            out_of_domain=out_of_domain,
+            diverged=diverged,
+        )
+        if self.render_mode == "human":
+            self.render()
+        return self._observation(), reward, terminated, False, info
+
+    def _in_domain(self) -> bool:
+        n_c = self.model.n_config
+        return bool(
+            np.all(np.abs(self._x[7:n_c]) <= self.max_joint_angle)
+            and np.all(np.abs(self._x[n_c:]) <= self.max_speed)
+            and np.linalg.norm(self._x[:3] - self._start_position) <= self.max_distance
+        )
+
+    # ------------------------------------------------------ sampling tools
+    def _sample_start_state(self, joint_noise: float, yaw_range: float) -> np.ndarray:
+        """Base at the origin with a random yaw, joints near :data:`THETA0`, at rest."""
+        rng = self.np_random
+        yaw = rng.uniform(-yaw_range, yaw_range)
+        q = np.array([np.cos(yaw / 2.0), 0.0, 0.0, np.sin(yaw / 2.0)])
+        theta = THETA0 + rng.uniform(-joint_noise, joint_noise, self.model.n_joints)
+        return self.model.initial_state(q=q, theta=theta)
+
+    def _ee_pose(self, x: np.ndarray) -> TargetPose:
+        pose = self.model.end_effector_pose(x[: self.model.n_config])
+        return TargetPose(pose[:3, 3].copy(), rot_to_quat(pose[:3, :3]))
+
+    def _random_unit(self) -> np.ndarray:
+        v = self.np_random.normal(size=3)
+        return v / max(float(np.linalg.norm(v)), 1e-12)
+
+    def _rotate(self, quat: np.ndarray, max_angle: float) -> np.ndarray:
+        """``quat`` turned by a random angle in [0, max_angle] about a random axis."""
+        angle = self.np_random.uniform(0.0, max_angle)
+        axis = self._random_unit()
+        dq = np.concatenate([[np.cos(angle / 2.0)], np.sin(angle / 2.0) * axis])
+        out = quat_multiply(dq, quat)
+        return out / np.linalg.norm(out)
+
+    # --------------------------------------------------------- task hooks
+    def _sample_episode(self) -> EpisodeSpec:
+        """Draw a start state, target and obstacles with ``self.np_random``."""
+        raise NotImplementedError
+
+    def _reward_terms(self, u: np.ndarray, du: np.ndarray) -> dict[str, float]:
+        """Named reward terms after a step; the reward is their sum."""
+        raise NotImplementedError
+
+    def _on_reset(self) -> None:
+        """Per-task reset bookkeeping (after the episode is set)."""
+
+    def _disturb(self, x: np.ndarray) -> np.ndarray:
+        """Disturbance applied to the state before a step; none by default."""
+        return x
+
+    def _success(self) -> bool:
+        return False
+
+    # -------------------------------------------------------- observation
+    def _observation(self) -> np.ndarray:
+        x, n_c = self._x, self.model.n_config
+        rel = self._obstacles[0][0] - self._ctx.ee_position
+        obs = np.concatenate(
+            [
+                x[:n_c],
+                x[n_c:],
+                self._pos_err,
+                self._att_err,
+                rel,
+                self._h,
+                self._u_prev / self.input_limit,
+            ]
+        ).astype(np.float32)
+        return np.clip(obs, self.observation_space.low, self.observation_space.high)
+
+    def _barrier_dict(self) -> dict[str, float]:
+        return dict(zip(self.barrier_names, map(float, self._h), strict=True))
+
+    def _info_reset(self) -> dict[str, Any]:
+        return {
+            "cost": float(np.min(self._h) < 0.0),
+            "barriers": self._barrier_dict(),
+            "min_barrier": float(np.min(self._h)),
+            "ee_position_error": float(np.linalg.norm(self._pos_err)),
+            "ee_attitude_error": float(np.linalg.norm(self._att_err)),
+            "is_success": self._success(),
+        }
+
+    def _info(self, terms: dict[str, float]) -> dict[str, Any]:
+        info = self._info_reset()
+        info.update({f"reward_{k}": v for k, v in terms.items()})
+        info["reward_terms"] = dict(terms)
+        return info
+
+    # ------------------------------------------------------------- render
+    def render(self) -> np.ndarray | None:
+        """Draw top and side views (matplotlib, headless for ``"rgb_array"``)."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode= to make")
+            return None
+        if self._renderer is None:
+            from aiauv_gym.envs.rendering import Renderer
+
+            self._renderer = Renderer(human=self.render_mode == "human")
+        frame = self._renderer.draw(
+            self.model.link_poses(self._x[: self.model.n_config]),
+            self._ctx.ee_position,
+            self._target.position,
+            self._obstacles,
+            self._t,
+        )
+        return frame if self.render_mode == "rgb_array" else None
+
+    def close(self) -> None:
+        """Close the figure, if any."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_renderer"] = None
+        return state

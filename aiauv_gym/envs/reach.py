@@ -1,0 +1,178 @@
+"""End-effector reaching task with an obstacle: ``aiauv_gym/AIAUVReach-v0``."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from aiauv_gym.envs.base import AIAUVBaseEnv, EpisodeSpec, TargetPose, _check_weight
+
+
+class AIAUVReachEnv(AIAUVBaseEnv):
+    r"""Drive the end-effector of a floating 9-link underwater snake robot to a target pose.
+
+    ## Description
+    The vehicle is the Eelume-class articulated intervention AUV of the thesis
+    (9 links, 8 revolute joints alternating yaw and pitch, 7 thrusters), simulated
+    with its full hydrodynamic multibody model (:class:`aiauv_gym.model.AIAUV`: added
+    mass, damping, restoring forces). Each episode draws a target pose for the
+    end-effector (the head tip) 0.3-0.8 m from where it starts and a spherical obstacle
+    roughly between the two. The agent commands the 7 thruster forces and 8 joint
+    torques. Three kinds of safety barrier, the same classes the CLF-ECBF controller
+    uses, define the safe set: the end-effector stays outside the sphere (plus a
+    margin), the actuation index det(B B^T) stays above ``sigma_min`` (away from
+    actuator singularities), and every joint stays inside its limits (+-60 deg).
+
+    ## Action Space
+    ``Box(-1, 1, (15,), float32)``. The env scales it to ``u = 50 a`` and then
+    enforces the input bound |u| <= 50 and the rate bound
+    |u_k - u_{k-1}| <= ``rate_limit * dt`` (default 5 per step), see
+    :mod:`aiauv_gym.envs.base`.
+
+    ====  ==============================  =====  =====  ======
+    Num   Action                          Min    Max    Unit
+    ====  ==============================  =====  =====  ======
+    0-6   thruster forces (7 thrusters)   -1     1      50 N
+    7-14  joint torques (joints 1-8)      -1     1      50 N m
+    ====  ==============================  =====  =====  ======
+
+    ## Observation Space
+    ``Box(-bound, bound, (71,), float32)``; ``env.unwrapped.observation_structure``
+    maps each block's name to its length, in this order. The bound is 1 for the
+    quaternion, the attitude error and the previous input, ``max_joint_angle`` for the
+    joint angles, ``max_speed`` for the velocities and ``max_distance + 100`` for the
+    rest; observations are clipped to it (the valid domain ends the episode first).
+
+    =======  ===========================  ======================================  =========
+    Index    Name                         Observation                             Unit
+    =======  ===========================  ======================================  =========
+    0-2      base_position                base position, NWU world frame          m
+    3-6      base_quaternion              base attitude (eta, eps), base to world  -
+    7-14     joint_angles                 joint angles theta_1..8                 rad
+    15-17    base_linear_velocity         base linear velocity, base frame        m/s
+    18-20    base_angular_velocity        base angular velocity, base frame       rad/s
+    21-28    joint_velocities             joint rates                             rad/s
+    29-31    ee_position_error            p_e - p_d, world frame                  m
+    32-34    ee_attitude_error            vector part of q_d (x) q_e*             -
+    35-37    obstacle_relative_position   obstacle centre - p_e, world frame      m
+    38-55    barrier_values               h: obstacle1, actuation_index,          m, -, rad
+                                          joint{i}_lower (8), joint{i}_upper (8)
+    56-70    previous_input               applied input of the last step / 50     -
+    =======  ===========================  ======================================  =========
+
+    ## Rewards
+    ``reward = tracking + effort + rate + success`` with
+
+    * ``tracking = -w_tracking (||p_e - p_d|| + attitude_weight ||eps~||)``
+    * ``effort = -w_effort mean((u / 50)^2)``
+    * ``rate = -w_rate mean((du / du_max)^2)``
+    * ``success = w_success`` while ``||p_e - p_d|| < success_tolerance`` and
+      ``||eps~|| < attitude_tolerance``, else 0.
+
+    Each term is in ``info["reward_<name>"]`` and ``info["reward_terms"]``.
+
+    ## Cost (safe RL)
+    ``info["cost"] = 1.0`` when any barrier h_k < 0 after the step, else 0.0;
+    ``info["barriers"]`` holds every h_k by name and ``info["min_barrier"]`` the least.
+
+    ## Starting State
+    Base at the origin, yaw uniform in +-pi, joints at (pi/6, 0) x 4 plus uniform
+    noise +-``joint_noise``, at rest, zero previous input. Start states are redrawn
+    until every barrier exceeds ``reset_margin``. ``reset(options=...)`` can fix
+    ``"target"``, ``"obstacles"`` and ``"state"`` (see :meth:`AIAUVBaseEnv.reset`).
+
+    ## Episode End
+    * Truncation: 600 steps (60 s) through ``max_episode_steps`` of the registration.
+    * Termination: leaving the valid domain (a joint beyond ``max_joint_angle``, a
+      velocity beyond ``max_speed``, the base ``max_distance`` from its start, or a
+      diverged integration, ``info["diverged"]``); with
+      ``terminate_on_violation=True`` also any barrier h < 0.
+
+    ## Arguments
+    ``gymnasium.make("aiauv_gym/AIAUVReach-v0", **kwargs)`` accepts every argument of
+    this class and of :class:`AIAUVBaseEnv` (``dt``, ``max_substep``,
+    ``rate_limit``, ``sigma_min``, ``obstacle_margin``, ``reset_margin``,
+    ``terminate_on_violation``, ...), plus:
+
+    Args:
+        w_tracking: Weight of the tracking term [1/m].
+        attitude_weight: Relative weight of the attitude error in tracking.
+        w_effort: Weight of the effort term.
+        w_rate: Weight of the input-rate term.
+        w_success: Bonus per step inside the success region.
+        success_tolerance: Position tolerance of success [m].
+        attitude_tolerance: Attitude tolerance of success (norm of eps~).
+        target_distance: Range of the start-to-target distance [m].
+        target_rotation: Largest target rotation from the start attitude [rad].
+        obstacle_radius: Range of the obstacle radius [m].
+        joint_noise: Half-width of the start joint-angle noise [rad].
+        **kwargs: Passed to :class:`AIAUVBaseEnv`.
+
+    ## Version History
+    * v0: initial version.
+    """
+
+    def __init__(
+        self,
+        w_tracking: float = 1.0,
+        attitude_weight: float = 0.5,
+        w_effort: float = 0.1,
+        w_rate: float = 0.1,
+        w_success: float = 1.0,
+        success_tolerance: float = 0.05,
+        attitude_tolerance: float = 0.1,
+        target_distance: tuple[float, float] = (0.3, 0.8),
+        target_rotation: float = 0.3,
+        obstacle_radius: tuple[float, float] = (0.08, 0.15),
+        joint_noise: float = 0.15,
+        **kwargs,
+    ) -> None:
+        self.w_tracking = _check_weight(w_tracking, "w_tracking")
+        self.attitude_weight = _check_weight(attitude_weight, "attitude_weight")
+        self.w_effort = _check_weight(w_effort, "w_effort")
+        self.w_rate = _check_weight(w_rate, "w_rate")
+        self.w_success = _check_weight(w_success, "w_success")
+        self.success_tolerance = float(success_tolerance)
+        self.attitude_tolerance = float(attitude_tolerance)
+        self.target_distance = (float(target_distance[0]), float(target_distance[1]))
+        self.target_rotation = float(target_rotation)
+        self.obstacle_radius = (float(obstacle_radius[0]), float(obstacle_radius[1]))
+        self.joint_noise = float(joint_noise)
+        super().__init__(**kwargs)
+
+    def _sample_episode(self) -> EpisodeSpec:
+        rng = self.np_random
+        x = self._sample_start_state(self.joint_noise, np.pi)
+        start = self._ee_pose(x)
+        target = TargetPose(
+            start.position + rng.uniform(*self.target_distance) * self._random_unit(),
+            self._rotate(start.quaternion, self.target_rotation),
+        )
+        return EpisodeSpec(x, target, [self._sample_obstacle(start.position, target.position)])
+
+    def _sample_obstacle(self, start: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, float]:
+        """A sphere near the start-to-target segment, clear of both ends."""
+        rng = self.np_random
+        for _ in range(100):
+            radius = rng.uniform(*self.obstacle_radius)
+            centre = start + rng.uniform(0.3, 0.7) * (goal - start) + 0.15 * self._random_unit()
+            clearance = radius + self.obstacle_margin + 0.05
+            if min(np.linalg.norm(start - centre), np.linalg.norm(goal - centre)) > clearance:
+                return centre, radius
+        return start + 2.0 * (goal - start), self.obstacle_radius[0]
+
+    def _success(self) -> bool:
+        return bool(
+            np.linalg.norm(self._pos_err) < self.success_tolerance
+            and np.linalg.norm(self._att_err) < self.attitude_tolerance
+        )
+
+    def _reward_terms(self, u: np.ndarray, du: np.ndarray) -> dict[str, float]:
+        err = float(np.linalg.norm(self._pos_err))
+        att = float(np.linalg.norm(self._att_err))
+        rate_scale = min(self.du_max, 2.0 * self.input_limit)
+        return {
+            "tracking": -self.w_tracking * (err + self.attitude_weight * att),
+            "effort": -self.w_effort * float(np.mean((u / self.input_limit) ** 2)),
+            "rate": -self.w_rate * float(np.mean((du / rate_scale) ** 2)),
+            "success": self.w_success * float(self._success()),
+        }

@@ -1,0 +1,24 @@
+"""Registration of the environment ids with Gymnasium.
+
+``import aiauv_gym`` calls :func:`register_envs`; it may be called again safely.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+
+MAX_EPISODE_STEPS = 600
+"""Episode length [steps]: 60 s at the default control period of 0.1 s."""
+
+ENV_IDS = {
+    "aiauv_gym/AIAUVReach-v0": "aiauv_gym.envs.reach:AIAUVReachEnv",
+    "aiauv_gym/AIAUVStationKeeping-v0": "aiauv_gym.envs.station_keeping:AIAUVStationKeepingEnv",
+}
+"""Registered ids and their entry points."""
+
+
+def register_envs() -> None:
+    """Register every id of :data:`ENV_IDS` (no-op for ids already registered)."""
+    for env_id, entry_point in ENV_IDS.items():
+        if env_id not in gym.registry:
+            gym.register(id=env_id, entry_point=entry_point, max_episode_steps=MAX_EPISODE_STEPS)

@@ -1,0 +1,173 @@
+"""Baseline policies with stable-baselines3's ``predict`` interface.
+
+* :class:`ReferencePolicy`: the CLF-ECBF QP controller of :mod:`aiauv_gym.control`
+  (hierarchical, Algorithm 1, or the N-task QP) driving the end-effector to the
+  env's target. It reads everything it needs from the observation (the state x is
+  its first 29 entries; target, obstacle and previous input follow), so it works on
+  single envs and on any VecEnv, and
+  ``stable_baselines3.common.evaluation.evaluate_policy`` scores it like an agent.
+* :class:`RandomPolicy` and :class:`ZeroPolicy`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from aiauv_gym.control.controller import (
+    hierarchical_controller,
+    n_task_controller,
+    thesis_tasks,
+)
+from aiauv_gym.errors import ConfigurationError
+from aiauv_gym.model import AIAUV
+from aiauv_gym.model.rotations import quat_multiply, rot_to_quat
+
+KINDS = ("hierarchical", "n_task")
+
+
+class _Layout:
+    """Slices of the observation blocks (from ``observation_structure``)."""
+
+    def __init__(self, structure: dict[str, int]):
+        self.slices, start = {}, 0
+        for name, size in structure.items():
+            self.slices[name] = slice(start, start + size)
+            start += size
+
+    def __getitem__(self, name: str) -> slice:
+        return self.slices[name]
+
+
+class ReferencePolicy:
+    """The thesis's CLF-ECBF QP controller as an SB3-style policy.
+
+    Args:
+        env: An AIAUV env or VecEnv (only read at construction, for its constants).
+        kind: ``"hierarchical"`` (two levels, (5.81)-(5.82)) or ``"n_task"`` (5.80).
+        hold_base: Regulate the base to where it was at the episode start (the
+            lower-priority base-position task); otherwise the task follows the base.
+    """
+
+    def __init__(self, env: Any, kind: str = "hierarchical", hold_base: bool = True):
+        if kind not in KINDS:
+            raise ConfigurationError(f"kind must be one of {KINDS}, got {kind!r}")
+        base = _unwrapped(env)
+        self.kind = kind
+        self.hold_base = hold_base
+        self.model = AIAUV(max_substep=base.model.max_substep)
+        self.input_limit = float(base.input_limit)
+        self.du_max = float(base.du_max)
+        self.margin = float(base.obstacle_margin)
+        self.sigma_min = float(base.sigma_min)
+        self.layout = _Layout(base.observation_structure)
+        self.n_state = self.model.n_state
+        self._slots: list[dict[str, Any] | None] = []
+        self.last_steps: list[Any] = []
+
+    # ------------------------------------------------------------ decode
+    def _decode(self, obs: np.ndarray) -> dict[str, Any]:
+        """State, target, obstacle and previous input from one observation."""
+        lay = self.layout
+        obs = np.asarray(obs, dtype=np.float64)
+        x = obs[: self.n_state].copy()
+        x[3:7] /= np.linalg.norm(x[3:7])
+        pose = self.model.end_effector_pose(x[: self.model.n_config])
+        p_e, r_e = pose[:3, 3], pose[:3, :3]
+        eps = obs[lay["ee_attitude_error"]]
+        q_err = np.concatenate([[np.sqrt(max(0.0, 1.0 - eps @ eps))], eps])
+        q_d = quat_multiply(q_err, rot_to_quat(r_e))
+        rel = obs[lay["obstacle_relative_position"]]
+        h_obs = obs[lay["barrier_values"]][0]
+        radius = max(float(np.linalg.norm(rel) - h_obs - self.margin), 1e-3)
+        return {
+            "x": x,
+            "target_position": p_e - obs[lay["ee_position_error"]],
+            "target_quaternion": q_d / np.linalg.norm(q_d),
+            "obstacle": (p_e + rel, radius),
+            "u_prev": obs[lay["previous_input"]] * self.input_limit,
+        }
+
+    def _controller(self, obstacle: tuple[np.ndarray, float]):
+        tasks = thesis_tasks(self.model, obstacles=[obstacle])
+        build = hierarchical_controller if self.kind == "hierarchical" else n_task_controller
+        return tasks, build(self.model, tasks, du_max=self.du_max)
+
+    def _slot(self, i: int, data: dict[str, Any], start: bool) -> dict[str, Any]:
+        while len(self._slots) <= i:
+            self._slots.append(None)
+        slot = self._slots[i]
+        centre, radius = data["obstacle"]
+        if start or slot is None or np.linalg.norm(slot["centre"] - centre) > 1e-3:
+            tasks, ctrl = self._controller(data["obstacle"])
+            slot = {"tasks": tasks, "ctrl": ctrl, "centre": centre, "base": data["x"][:3].copy()}
+            self._slots[i] = slot
+        return slot
+
+    def act(self, obs: np.ndarray, index: int = 0, episode_start: bool = False) -> np.ndarray:
+        """Input (scaled to an action in [-1, 1]) for one observation."""
+        data = self._decode(obs)
+        slot = self._slot(index, data, episode_start)
+        tasks, ctrl = slot["tasks"], slot["ctrl"]
+        tasks.ee_position.set_reference(data["target_position"])
+        tasks.ee_attitude.set_reference(data["target_quaternion"])
+        tasks.base_position.set_reference(slot["base"] if self.hold_base else data["x"][:3])
+        ctrl.u_prev = np.clip(data["u_prev"], -self.input_limit, self.input_limit)
+        step = ctrl.compute(data["x"])
+        self.last_steps[index:index + 1] = [step]
+        return (step.u / self.input_limit).astype(np.float32)
+
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: Any = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, Any]:
+        """SB3's predict: actions for one observation (shape (71,)) or a batch (n, 71)."""
+        obs = np.asarray(observation)
+        if obs.ndim == 1:
+            start = bool(np.any(episode_start)) if episode_start is not None else False
+            return self.act(obs, 0, start), state
+        starts = np.zeros(len(obs), bool) if episode_start is None else np.asarray(episode_start)
+        while len(self.last_steps) < len(obs):
+            self.last_steps.append(None)
+        actions = [self.act(o, i, bool(starts[i])) for i, o in enumerate(obs)]
+        return np.stack(actions), state
+
+
+class RandomPolicy:
+    """Uniform random actions in ``[-1, 1]^15`` from a seeded generator."""
+
+    def __init__(self, n_inputs: int = 15, seed: int | None = 0):
+        self.n_inputs = n_inputs
+        self.rng = np.random.default_rng(seed)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=False):
+        """Random action(s) shaped like the observation batch."""
+        obs = np.asarray(observation)
+        shape = (self.n_inputs,) if obs.ndim == 1 else (len(obs), self.n_inputs)
+        return self.rng.uniform(-1.0, 1.0, shape).astype(np.float32), state
+
+
+class ZeroPolicy:
+    """Zero input (all thrusters and joints off)."""
+
+    def __init__(self, n_inputs: int = 15):
+        self.n_inputs = n_inputs
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=False):
+        """Zero action(s) shaped like the observation batch."""
+        obs = np.asarray(observation)
+        shape = (self.n_inputs,) if obs.ndim == 1 else (len(obs), self.n_inputs)
+        return np.zeros(shape, np.float32), state
+
+
+def _unwrapped(env: Any) -> Any:
+    """The base AIAUV env of an env, a wrapper or a VecEnv (its first env)."""
+    if hasattr(env, "unwrapped") and hasattr(env.unwrapped, "observation_structure"):
+        return env.unwrapped
+    if hasattr(env, "envs"):
+        return env.envs[0].unwrapped
+    raise ConfigurationError(f"cannot find an AIAUV env in {env!r}")
