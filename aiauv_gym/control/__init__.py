@@ -1,6 +1,43 @@
-"""Controllers: QP assembly and solve (:mod:`.qp`) and the CLF-ECBF priority hierarchy.
+"""CLF-ECBF QP control: tasks, barriers, the QP layer, the hierarchy and controllers.
 
-:mod:`aiauv_gym.control.qp` is the one place where quadratic programs are built
-and solved; :mod:`aiauv_gym.control.hierarchy` turns CLF and ECBF rows into the
-strict-priority sequence of QPs of the thesis, Algorithm 1.
+The controller never imports the environments.
 """
+
+from aiauv_gym.control.controller import (
+    RECOMMENDED,
+    CLFECBFController,
+    ControlStep,
+    ThesisGains,
+    ThesisTasks,
+    hierarchical_controller,
+    n_task_controller,
+    thesis_tasks,
+)
+from aiauv_gym.control.hierarchy import (
+    BarrierRow,
+    CLFRow,
+    HierarchicalQP,
+    HierarchyResult,
+    Level,
+    Objective,
+)
+from aiauv_gym.control.reference import PoseReference, ThirdOrderReference
+
+__all__ = [
+    "RECOMMENDED",
+    "BarrierRow",
+    "CLFECBFController",
+    "CLFRow",
+    "ControlStep",
+    "HierarchicalQP",
+    "HierarchyResult",
+    "Level",
+    "Objective",
+    "PoseReference",
+    "ThesisGains",
+    "ThesisTasks",
+    "ThirdOrderReference",
+    "hierarchical_controller",
+    "n_task_controller",
+    "thesis_tasks",
+]

@@ -240,6 +240,7 @@ class ThesisGains:
     sigma_min: float = 0.1
     obstacle_margin: float = 0.02
     tightening: float = 1e-3
+    clf_normalization: str = "sqrt"
 
 
 class ThesisTasks(NamedTuple):
@@ -287,11 +288,12 @@ def thesis_tasks(
     barriers.append(
         JointLimitBarriers(model.params.joint_limits, gains=g.ecbf_gains, tightening=g.tightening)
     )
+    norm = {"normalization": g.clf_normalization}
     return ThesisTasks(
-        EndEffectorPositionTask(eps[0], w[0]),
-        EndEffectorAttitudeTask(eps[1], w[1]),
-        BasePositionTask(eps[2], w[2]),
-        JointVelocityTask(model.n_joints, epsilon=eps[3], weight=w[3]),
+        EndEffectorPositionTask(eps[0], w[0], **norm),
+        EndEffectorAttitudeTask(eps[1], w[1], **norm),
+        BasePositionTask(eps[2], w[2], **norm),
+        JointVelocityTask(model.n_joints, epsilon=eps[3], weight=w[3], **norm),
         barriers,
     )
 

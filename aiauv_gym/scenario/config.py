@@ -60,6 +60,7 @@ class ScenarioConfig:
     midpoint_prediction: bool = False
     rate_penalty: float = 0.0
     barrier_tightening: float = 0.0
+    clf_normalization: str = "sqrt"
     extra: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
@@ -76,7 +77,13 @@ class ScenarioConfig:
         missing = (
             known
             - set(data)
-            - {"base_setpoint", "midpoint_prediction", "rate_penalty", "barrier_tightening"}
+            - {
+                "base_setpoint",
+                "midpoint_prediction",
+                "rate_penalty",
+                "barrier_tightening",
+                "clf_normalization",
+            }
         )
         if missing:
             raise ConfigurationError(f"scenario config misses keys {sorted(missing)}")
@@ -107,11 +114,13 @@ class ScenarioConfig:
     def gains(self) -> ThesisGains:
         """The controller parameters as :class:`ThesisGains`."""
         return ThesisGains(
-            tuple(self.epsilon),
-            tuple(self.weights),
-            tuple(self.ecbf_gains),
-            self.sigma_min,
-            self.obstacle_margin,
+            epsilon=tuple(self.epsilon),
+            weights=tuple(self.weights),
+            ecbf_gains=tuple(self.ecbf_gains),
+            sigma_min=self.sigma_min,
+            obstacle_margin=self.obstacle_margin,
+            tightening=self.barrier_tightening,
+            clf_normalization=self.clf_normalization,
         )
 
     @property

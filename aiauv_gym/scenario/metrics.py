@@ -13,7 +13,10 @@ key                                         meaning
 ``segment_reachable``                       per segment, False inside the obstacle / out of
                                             reach
 ``segment_start_s``                         per segment, start time [s]
-``ee_position_error_max_380_400``           max ||p_e - p_set|| for t in [380, 400] s [m]
+``ee_position_error_max_380_400``           max ||p_e - p_d|| for t in [380, 400] s [m]: the
+                                            task error y_1 of (5.34), p_d the reference
+                                            model's output (what the controller tracks)
+``ee_setpoint_error_max_380_400``           max ||p_e - p_set|| for t in [380, 400] s [m]
 ``base_position_error_max_380_400``         max ||p_b - p_b,set|| for t in [380, 400] s [m]
 ``solve_time_ms``                           ``median``, ``p95``, ``max`` per control step,
                                             all levels [ms]
@@ -45,6 +48,7 @@ def compute_metrics(log: ScenarioLog, cfg: ScenarioConfig) -> dict[str, Any]:
     """Metrics of one run (see the module docstring)."""
     n_joints = (log.x.shape[1] - 13) // 2
     pos_err = np.linalg.norm(log.ee_position - log.setpoint_position, axis=1)
+    track_err = np.linalg.norm(log.ee_position - log.ref_position, axis=1)
     att_err = attitude_error(log.setpoint_quaternion, log.ee_quaternion)
     base_err = np.linalg.norm(log.x[:, :3] - log.base_target, axis=1)
     mins = {name: float(log.barriers[:, i].min()) for i, name in enumerate(log.barrier_names)}
@@ -69,7 +73,8 @@ def compute_metrics(log: ScenarioLog, cfg: ScenarioConfig) -> dict[str, Any]:
         "ee_attitude_error_end_of_segment": end_att,
         "segment_reachable": reach,
         "segment_start_s": starts,
-        "ee_position_error_max_380_400": _window_max(pos_err, log.t, 380.0, 400.0),
+        "ee_position_error_max_380_400": _window_max(track_err, log.t, 380.0, 400.0),
+        "ee_setpoint_error_max_380_400": _window_max(pos_err, log.t, 380.0, 400.0),
         "base_position_error_max_380_400": _window_max(base_err, log.t, 380.0, 400.0),
         "solve_time_ms": {
             "median": float(np.median(ts_ms)),

@@ -109,9 +109,20 @@ def plot_comparison(logs: dict[str, ScenarioLog], path: Path, t_from: float = 35
         if not mask.any():
             continue
         ee = np.linalg.norm(log.ee_position - log.setpoint_position, axis=1)[mask]
+        trk = np.linalg.norm(log.ee_position - log.ref_position, axis=1)[mask]
         base = np.linalg.norm(log.x[:, :3] - log.base_target, axis=1)[mask]
-        axes[0].semilogy(log.t[mask], np.maximum(ee, 1e-6), label=name, color=_COLORS.get(name))
-        axes[1].plot(log.t[mask], base, label=name, color=_COLORS.get(name))
+        color = _COLORS.get(name)
+        axes[0].semilogy(
+            log.t[mask], np.maximum(ee, 1e-6), label=f"{name}: to set-point", color=color
+        )
+        axes[0].semilogy(
+            log.t[mask],
+            np.maximum(trk, 1e-6),
+            ls="--",
+            color=color,
+            label=f"{name}: to reference $p_d(t)$",
+        )
+        axes[1].plot(log.t[mask], base, label=name, color=color)
     axes[0].axhline(1e-3, color="k", ls=":", label="1 mm")
     axes[0].set_ylabel("EE position error [m]")
     axes[1].set_ylabel("base position error [m]")

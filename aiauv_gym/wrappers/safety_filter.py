@@ -70,6 +70,7 @@ from aiauv_gym.control.barriers import (
     ActuationIndexBarrier,
     Barrier,
     JointLimitBarriers,
+    RateAwareECBF,
     SphereObstacleBarrier,
 )
 from aiauv_gym.control.hierarchy import BarrierRow, HierarchicalQP, Level, LevelShape, Objective
@@ -77,6 +78,7 @@ from aiauv_gym.control.qp import DEFAULT_BACKEND
 from aiauv_gym.errors import ConfigurationError, InputShapeError, NonFiniteError
 
 MODES = ("single", "hierarchical")
+BARRIER_MODELS = ("rate_aware", "ecbf")
 DEFAULT_TIGHTENING = {"obstacle": 0.02, "actuation_index": 0.02, "joint_limits": 0.05}
 """Default robustness margins of the filter's barriers: [m], [-], [rad]."""
 
@@ -110,6 +112,8 @@ class SafetyFilter(gym.Wrapper):
         backend: str = DEFAULT_BACKEND,
         tightening: dict[str, float] | None = None,
         gains: tuple[float, float] = (3.0, 4.0),
+        barrier_model: str = "rate_aware",
+        poles: tuple[float, float, float] = (1.0, 2.0, 3.0),
     ) -> None:
         super().__init__(env)
         base = env.unwrapped
@@ -118,7 +122,13 @@ class SafetyFilter(gym.Wrapper):
                 raise ConfigurationError(f"SafetyFilter needs an AIAUV env; {base!r} has no {attr}")
         if mode not in MODES:
             raise ConfigurationError(f"mode must be one of {MODES}, got {mode!r}")
+        if barrier_model not in BARRIER_MODELS:
+            raise ConfigurationError(
+                f"barrier_model must be one of {BARRIER_MODELS}, got {barrier_model!r}"
+            )
         self.mode = mode
+        self.barrier_model = barrier_model
+        self._rate_aware = RateAwareECBF(base.model, base.dt, poles)
         self.m = base.n_inputs
         self.W = self._weight_matrix(weights)
         self.intervention_tol = float(intervention_tol)
@@ -197,15 +207,21 @@ class SafetyFilter(gym.Wrapper):
             ``(barrier values {name: h}, HierarchyResult)``.
         """
         base = self.env.unwrapped
-        levels = self._levels(self.filter_barriers(), base.context)
+        levels = self._levels(self.filter_barriers(), base.context, base.last_input)
         values = base.barrier_values
         qp = self._hierarchy(levels, base)
         obj = Objective(self.W, -2.0 * self.W @ u_rl)
         return values, qp.solve(levels, obj, base.last_input)
 
     # ------------------------------------------------------------- internals
-    def _rows(self, barrier: Barrier, ctx) -> list[BarrierRow]:
-        return barrier.rows(ctx)
+    def rows(self, ctx, u_prev: np.ndarray) -> list[list[BarrierRow]]:
+        """The filter's rows per barrier of :meth:`filter_barriers` at ``ctx``."""
+        barriers = self.filter_barriers()
+        if self.barrier_model == "ecbf":
+            return [b.rows(ctx) for b in barriers]
+        flat = self._rate_aware.rows(barriers, ctx, u_prev)
+        sizes = np.cumsum([0] + [b.size for b in barriers])
+        return [flat[i:j] for i, j in zip(sizes[:-1], sizes[1:], strict=True)]
 
     def filter_barriers(self) -> list[Barrier]:
         """The tightened barriers the filter enforces, same names as the env's."""
@@ -232,11 +248,11 @@ class SafetyFilter(gym.Wrapper):
         out.append(JointLimitBarriers(limits, gains=g))
         return out
 
-    def _levels(self, barriers: list[Barrier], ctx) -> list[Level]:
+    def _levels(self, barriers: list[Barrier], ctx, u_prev: np.ndarray) -> list[Level]:
         groups: list[list] = [[], []]
-        for barrier in barriers:
+        for barrier, rows in zip(barriers, self.rows(ctx, u_prev), strict=True):
             group = 0 if isinstance(barrier, SphereObstacleBarrier) else 1
-            groups[group].extend(self._rows(barrier, ctx))
+            groups[group].extend(rows)
         if self.mode == "single":
             return [Level((), tuple(groups[0] + groups[1]))]
         return [Level((), tuple(rows)) for rows in groups if rows]

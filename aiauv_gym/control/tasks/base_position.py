@@ -16,8 +16,14 @@ class BasePositionTask(EqualityTask):
         \ddot y = [R_b\;0]\dot\zeta + R_b(\omega_b \times v_b) - \ddot p_d
     """
 
-    def __init__(self, epsilon: float = 1.2, weight: float = 10.0, name: str = "base_position"):
-        super().__init__(name, 3, 2, epsilon, weight)
+    def __init__(
+        self,
+        epsilon: float = 1.2,
+        weight: float = 10.0,
+        name: str = "base_position",
+        normalization: str = "sqrt",
+    ):
+        super().__init__(name, 3, 2, epsilon, weight, normalization)
         self.set_reference(np.zeros(3))
 
     def set_reference(self, position: object, velocity: object = None, acceleration: object = None):

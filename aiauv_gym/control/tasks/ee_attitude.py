@@ -39,8 +39,14 @@ class EndEffectorAttitudeTask(EqualityTask):
     :class:`~aiauv_gym.control.reference.PoseReference`.
     """
 
-    def __init__(self, epsilon: float = 0.2, weight: float = 60.0, name: str = "ee_attitude"):
-        super().__init__(name, 3, 2, epsilon, weight)
+    def __init__(
+        self,
+        epsilon: float = 0.2,
+        weight: float = 60.0,
+        name: str = "ee_attitude",
+        normalization: str = "sqrt",
+    ):
+        super().__init__(name, 3, 2, epsilon, weight, normalization)
         self.set_reference(np.array([1.0, 0.0, 0.0, 0.0]))
 
     def set_reference(

@@ -20,8 +20,14 @@ class EndEffectorPositionTask(EqualityTask):
     (5.35)-(5.38), with (v_e, omega_e) = J_e zeta the end-effector body twist.
     """
 
-    def __init__(self, epsilon: float = 1.2, weight: float = 60.0, name: str = "ee_position"):
-        super().__init__(name, 3, 2, epsilon, weight)
+    def __init__(
+        self,
+        epsilon: float = 1.2,
+        weight: float = 60.0,
+        name: str = "ee_position",
+        normalization: str = "sqrt",
+    ):
+        super().__init__(name, 3, 2, epsilon, weight, normalization)
         self.set_reference(np.zeros(3))
 
     def set_reference(self, position: object, velocity: object = None, acceleration: object = None):

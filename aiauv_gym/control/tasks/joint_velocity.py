@@ -29,11 +29,12 @@ class JointVelocityTask(EqualityTask):
         epsilon: float = 0.5,
         weight: float = 10.0,
         name: str = "joint_velocity",
+        normalization: str = "sqrt",
     ):
         idx = np.arange(n_joints - 1) if joints is None else np.asarray(joints, dtype=int)
         if idx.size == 0 or np.any(idx < 0) or np.any(idx >= n_joints):
             raise ConfigurationError(f"joints must index 0..{n_joints - 1}, got {idx}")
-        super().__init__(name, int(idx.size), 1, epsilon, weight)
+        super().__init__(name, int(idx.size), 1, epsilon, weight, normalization)
         self.joints = idx
         self.n_joints = n_joints
 
