@@ -3,7 +3,7 @@
 Each row runs the full 400-s scenario with the packaged config plus the overrides
 shown, so the choices in ``aiauv_gym/configs/thesis_scenario.json`` can be checked:
 
-    python scripts/sweep_scenario.py            # ~10 runs of ~15 s each
+    python scripts/sweep_scenario.py            # 15 runs of ~15 s each
 """
 
 from __future__ import annotations
@@ -21,20 +21,22 @@ THESIS = {
     "rate_penalty": 0.0,
     "barrier_tightening": 0.0,
 }
+OURS = {"du_max": 0.1}
 VARIANTS: list[tuple[str, str, dict]] = [
-    ("thesis numbers literally", "hierarchical", THESIS),
-    ("packaged config (du_max 0.1)", "hierarchical", {}),
-    ("packaged config (du_max 0.1)", "n_task", {}),
-    ("  but du_max 0.05", "hierarchical", {"du_max": 0.05}),
-    ("  but du_max 1.0", "hierarchical", {"du_max": 1.0}),
+    ("thesis numbers literally (du_max 0.1)", "hierarchical", THESIS),
+    *[
+        (f"packaged config, du_max {du}", ctrl, {"du_max": du})
+        for du in (0.05, 0.1, 0.25, 0.5, 1.0)
+        for ctrl in ("hierarchical", "n_task")
+    ],
     (
-        "  but Omega = 0.12",
+        "du_max 0.1, but Omega = 0.12",
         "hierarchical",
-        {"reference": {"damping": 1.0, "natural_frequency": 0.12}},
+        {**OURS, "reference": {"damping": 1.0, "natural_frequency": 0.12}},
     ),
-    ("  but literal CLF rows", "hierarchical", {"clf_normalization": "none"}),
-    ("  but no rate penalty", "hierarchical", {"rate_penalty": 0.0}),
-    ("  but no barrier tightening", "hierarchical", {"barrier_tightening": 0.0}),
+    ("du_max 0.1, but literal CLF rows", "hierarchical", {**OURS, "clf_normalization": "none"}),
+    ("du_max 0.1, but no rate penalty", "hierarchical", {**OURS, "rate_penalty": 0.0}),
+    ("du_max 0.1, but no barrier tightening", "hierarchical", {**OURS, "barrier_tightening": 0.0}),
 ]
 
 

@@ -8,6 +8,7 @@ import pytest
 
 from aiauv_gym.control import hierarchy as hq
 from aiauv_gym.control.hierarchy import (
+    BOX_MARGIN,
     BarrierRow,
     CLFRow,
     HierarchicalQP,
@@ -231,7 +232,7 @@ def test_rate_bound_and_input_box_are_joined():
     np.testing.assert_allclose(lo, [0.3, -5.0])
     np.testing.assert_allclose(hi, [1.0, -5.0])
     res = hqp.solve([Level()], Objective(np.eye(2), np.array([10.0, -10.0])), [0.8, -9.0])
-    np.testing.assert_allclose(res.u, [0.3, -5.0], atol=1e-7)
+    np.testing.assert_allclose(res.u, [0.3, -5.0], atol=2 * BOX_MARGIN)
 
 
 def test_objective_from_virtual_input_is_norm_of_mu():

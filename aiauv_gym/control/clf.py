@@ -281,3 +281,17 @@ class RESCLF:
         lie = self.lie_derivatives(eta, A, b)
         rhs = -self.rate * self.value(eta) - lie.lf
         return CLFConstraint(lie.lg, float(rhs))
+
+    def row_terms(
+        self, eta: np.ndarray, A: np.ndarray, b: np.ndarray
+    ) -> tuple[np.ndarray, float, float]:
+        r"""``(a, rhs, V)`` of :meth:`constraint` and :meth:`value` in one pass, unchecked.
+
+        The controller's hot path: the arguments must already be finite float64
+        arrays of the right shapes (the tasks build them from a validated state).
+        """
+        Pe = self._P_eps @ eta
+        w = 2.0 * (self._G.T @ Pe)
+        v = float(eta @ Pe)
+        lf = float(2.0 * Pe @ (self._F @ eta) + w @ b)
+        return w @ A, -self.rate * v - lf, v

@@ -82,15 +82,6 @@ class CLFECBFController:
         regularization: Weight of ||u||^2 added to the objective.
         raise_on_failure: Raise :class:`~aiauv_gym.errors.QPError` instead of
             using the fallback ladder.
-        midpoint_prediction: Sampled-data compensation for a zero-order hold of
-            length ``control_period`` [s]: evaluate every task and barrier at the state
-            predicted half a period ahead under the previous input,
-            ``x_mid = step(x, u_prev, period / 2)``, instead of at the sampled x. The
-            QP then designs the input for the middle of the interval over which it
-            is held, which cuts the sampling error of the CLF and ECBF conditions
-            from first to second order in the period (the caller should give the
-            references at ``t + period / 2`` too). Off by default.
-        control_period: The hold length [s]; required with ``midpoint_prediction``.
         rate_penalty: Weight lambda of ``lambda ||u - u_prev||^2`` added to every
             level's objective. The thesis objective ||Au + b||^2 is nearly singular
             in the redundant input directions, so without it the QP solution jumps
@@ -107,14 +98,8 @@ class CLFECBFController:
         backend: str = DEFAULT_BACKEND,
         regularization: float = 1e-8,
         raise_on_failure: bool = False,
-        midpoint_prediction: bool = False,
-        control_period: float | None = None,
         rate_penalty: float = 0.0,
     ) -> None:
-        if midpoint_prediction and not (control_period and control_period > 0):
-            raise ConfigurationError("midpoint_prediction needs a positive control_period")
-        self.midpoint_prediction = bool(midpoint_prediction)
-        self.control_period = control_period
         if not levels or any(len(level) == 0 for level in levels):
             raise ConfigurationError("need at least one level and no empty level")
         for level in levels:
@@ -200,11 +185,7 @@ class CLFECBFController:
 
     def compute(self, x: np.ndarray, t: float = 0.0) -> ControlStep:
         """One control step at state x and time t [s]; updates the rate-bound anchor."""
-        if self.midpoint_prediction:
-            half = 0.5 * self.control_period
-            ctx = build_context(self.model, self.model.step(x, self.u_prev, half), t + half)
-        else:
-            ctx = build_context(self.model, x, t)
+        ctx = build_context(self.model, x, t)
         ios, errors, outs = {}, {}, {}
         levels = []
         for level in self.levels:

@@ -74,6 +74,9 @@ from aiauv_gym._validation import as_array, as_vector
 from aiauv_gym.control.qp import DEFAULT_BACKEND, DenseQP, QPProblem, QPResult
 from aiauv_gym.errors import ConfigurationError, InputShapeError, ParameterError, QPError
 
+BOX_MARGIN = 1e-6
+"""Inward margin [N or N m] of the input box handed to each level's QP."""
+
 STATUS_SOLVED = "solved"
 STATUS_DROPPED = "dropped_lower_levels"
 STATUS_SOFTENED = "softened_level_1"
@@ -273,7 +276,12 @@ def _assemble(
     A[nd + nb :, :m] = G
     b = np.concatenate([rows.clf_b, -rows.bar_b, h])
     free = np.full(nd + ns, np.inf)
-    return QPProblem(P, q, A, b, np.concatenate([box.lo, -free]), np.concatenate([box.hi, free]))
+    # The QP sees the box shrunk by a hair (BOX_MARGIN, at most a quarter of its width)
+    # so that a solver answer within its tolerance already lies inside the true box:
+    # the clip afterwards is then a no-op and cannot disturb the carried rows.
+    pad = np.minimum(BOX_MARGIN, 0.25 * (box.hi - box.lo))
+    lo, hi = box.lo + pad, box.hi - pad
+    return QPProblem(P, q, A, b, np.concatenate([lo, -free]), np.concatenate([hi, free]))
 
 
 def _slacks(rows: _Rows, soft: np.ndarray, z: np.ndarray, m: int) -> dict[str, float]:

@@ -57,7 +57,6 @@ class ScenarioConfig:
     reference: dict[str, float]
     segments: list[dict[str, Any]]
     base_setpoint: str | list[float] = "initial"
-    midpoint_prediction: bool = False
     rate_penalty: float = 0.0
     barrier_tightening: float = 0.0
     clf_normalization: str = "sqrt"
@@ -79,7 +78,6 @@ class ScenarioConfig:
             - set(data)
             - {
                 "base_setpoint",
-                "midpoint_prediction",
                 "rate_penalty",
                 "barrier_tightening",
                 "clf_normalization",

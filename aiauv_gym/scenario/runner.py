@@ -15,6 +15,7 @@ from aiauv_gym.control.controller import (
     thesis_tasks,
 )
 from aiauv_gym.control.reference import PoseReference
+from aiauv_gym.errors import ConfigurationError
 from aiauv_gym.model import AIAUV
 from aiauv_gym.model.rotations import quat_conjugate, quat_multiply, rot_to_quat
 from aiauv_gym.scenario.config import ScenarioConfig, active_setpoint
@@ -78,14 +79,12 @@ def make_controller(name: str, model: AIAUV, cfg: ScenarioConfig) -> CLFECBFCont
     tasks = thesis_tasks(model, cfg.obstacle_list, cfg.gains)
     build = {"hierarchical": hierarchical_controller, "n_task": n_task_controller}
     if name not in build:
-        raise ValueError(f"controller must be one of {CONTROLLERS}, got {name!r}")
+        raise ConfigurationError(f"controller must be one of {CONTROLLERS}, got {name!r}")
     return build[name](
         model,
         tasks,
         u_max=cfg.u_max,
         du_max=cfg.du_max,
-        midpoint_prediction=cfg.midpoint_prediction,
-        control_period=cfg.control_period,
         rate_penalty=cfg.rate_penalty,
     )
 
@@ -110,9 +109,6 @@ def run_scenario(cfg: ScenarioConfig, controller: str, progress: bool = True) ->
     pose0 = model.end_effector_pose(x[: model.n_config])
     ref = PoseReference(cfg.reference["damping"], cfg.reference["natural_frequency"])
     target = ref.reset(pose0[:3, 3], rot_to_quat(pose0[:3, :3]))
-    # With midpoint prediction the tasks track the reference at t + dt/2; the
-    # filter is discretised exactly, so two half steps equal one full step.
-    lead = 0.5 * cfg.control_period if cfg.midpoint_prediction else 0.0
     n, dt = cfg.n_steps, cfg.control_period
     rows: dict[str, list] = {
         k: [] for k in ("x", "u", "pe", "qe", "pr", "sp", "sq", "seg", "h", "e", "ts", "rung")
@@ -124,9 +120,6 @@ def run_scenario(cfg: ScenarioConfig, controller: str, progress: bool = True) ->
         t = k * dt
         seg = active_setpoint(setpoints, t)
         sp = setpoints[seg]
-        logged = target
-        if lead:
-            target = ref.step(sp.position, sp.quaternion, lead)
         ctrl.task("ee_position").set_reference(
             target.position, target.velocity, target.acceleration
         )
@@ -139,7 +132,7 @@ def run_scenario(cfg: ScenarioConfig, controller: str, progress: bool = True) ->
         rows["u"].append(step.u)
         rows["pe"].append(ctx.ee_position)
         rows["qe"].append(_aligned(rot_to_quat(ctx.ee_rotation), sp.quaternion))
-        rows["pr"].append(logged.position)
+        rows["pr"].append(target.position)
         rows["sp"].append(sp.position)
         rows["sq"].append(sp.quaternion)
         rows["seg"].append(seg)
@@ -148,7 +141,7 @@ def run_scenario(cfg: ScenarioConfig, controller: str, progress: bool = True) ->
         rows["ts"].append(step.qp.solve_time_s)
         rows["rung"].append(step.qp.rung)
         x = model.step(x, step.u, dt)
-        target = ref.step(sp.position, sp.quaternion, dt - lead)
+        target = ref.step(sp.position, sp.quaternion, dt)
     wall = time.perf_counter() - start
     return ScenarioLog(
         controller=controller,

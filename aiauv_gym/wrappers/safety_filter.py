@@ -11,10 +11,26 @@ rate box), and solves
     \max(-u_{\max}, u_{\text{prev}} - \Delta u_{\max}) \le u
         \le \min(u_{\max}, u_{\text{prev}} + \Delta u_{\max}),
 
-where each :math:`a_k^\top u \ge b_k` is the ECBF row of one of the env's barriers
+where each :math:`a_k^\top u \ge b_k` is a barrier row of one of the env's barriers
 (the :mod:`aiauv_gym.control.barriers` objects of ``env.unwrapped.barriers``: obstacle,
 actuation index, joint limits) at the current state, and the box is the env's own
-(same ``u_max``, same ``du_max``). The QP is a
+(same ``u_max``, same ``du_max``).
+
+Barrier rows (``barrier_model``):
+
+* ``"rate_aware"`` (default): the sampled relative-degree-3 rows of
+  :class:`~aiauv_gym.control.barriers.RateAwareECBF`, which treat the held input as
+  state and its change as the input, so the rows stay satisfiable under the rate
+  bound (an input towards a limit is taken back in time, one rate step at a time).
+  Costs one extra model evaluation per step.
+* ``"ecbf"``: the plain relative-degree-2 ECBF rows of
+  :meth:`~aiauv_gym.control.barriers.Barrier.rows` (gains ``gains``). They ignore the
+  rate bound: worst-case agents (joint torques held into a limit, bang-bang, full
+  thrust with joints towards the obstacle) drive the QP infeasible and cross joint
+  limits by up to 1.9 rad over 12 seeded 100-step episodes, against a minimum h of
+  +0.02 with ``"rate_aware"`` (``tests/test_safety_filter.py``).
+
+The QP is a
 :class:`~aiauv_gym.control.hierarchy.HierarchicalQP` with ``H = W`` and
 ``c = -2 W u_rl``. Because the box is the env's, the env applies the filtered input
 unchanged (``info["input_clipped"]`` stays False): clipping after the filter would
@@ -35,9 +51,10 @@ Infeasible QPs use the hierarchy's documented fallback ladder (rung 2: barriers
 softened with a large penalty; rung 3: previous input held); the rung and status are
 in ``info["safety"]``.
 
-Sampling: the ECBF condition is a continuous-time one, while the env holds the
-input for a whole control period (0.1 s) and the joints are fast. Held inputs can
-let h dip slightly below zero between two samples (about 0.01 in tests). The filter
+Sampling: both row kinds rest on a model of the step (continuous-time for
+``"ecbf"``, a Taylor step for ``"rate_aware"``), while the env holds the input for a
+whole control period (0.1 s) and the joints are fast, so h can dip a few hundredths
+below the rows' bound. The filter
 therefore enforces *tightened* copies of the env's barriers, built with the same
 classes: the obstacle margin grows by ``tightening["obstacle"]`` [m], ``sigma_min``
 by ``tightening["actuation_index"]`` and each joint range shrinks by
@@ -97,9 +114,13 @@ class SafetyFilter(gym.Wrapper):
         tightening: Robustness margins per barrier kind, keys ``"obstacle"`` [m],
             ``"actuation_index"`` and ``"joint_limits"`` [rad]; missing keys are 0.
             Default :data:`DEFAULT_TIGHTENING`.
+        gains: ECBF gains (k_0, k_1) of the ``"ecbf"`` rows.
+        barrier_model: ``"rate_aware"`` (default) or ``"ecbf"`` (module docstring).
+        poles: Poles [1/s] of the ``"rate_aware"`` barrier chain.
 
     Raises:
-        ConfigurationError: For an env without the AIAUV attributes or a bad mode.
+        ConfigurationError: For an env without the AIAUV attributes, a bad mode or
+            barrier model.
         NonFiniteError: From :meth:`step`, for a NaN or infinite action.
     """
 
@@ -113,7 +134,7 @@ class SafetyFilter(gym.Wrapper):
         tightening: dict[str, float] | None = None,
         gains: tuple[float, float] = (3.0, 4.0),
         barrier_model: str = "rate_aware",
-        poles: tuple[float, float, float] = (1.0, 2.0, 3.0),
+        poles: tuple[float, float, float] = (1.0, 2.0, 6.0),
     ) -> None:
         super().__init__(env)
         base = env.unwrapped
@@ -207,15 +228,22 @@ class SafetyFilter(gym.Wrapper):
             ``(barrier values {name: h}, HierarchyResult)``.
         """
         base = self.env.unwrapped
-        levels = self._levels(self.filter_barriers(), base.context, base.last_input)
-        values = base.barrier_values
-        qp = self._hierarchy(levels, base)
-        obj = Objective(self.W, -2.0 * self.W @ u_rl)
-        return values, qp.solve(levels, obj, base.last_input)
+        u_prev, obj = base.last_input, Objective(self.W, -2.0 * self.W @ u_rl)
+        levels = self._levels(self.filter_barriers(), base.context, u_prev)
+        result = self._hierarchy(levels, base).solve(levels, obj, u_prev)
+        return base.barrier_values, result
 
     # ------------------------------------------------------------- internals
     def rows(self, ctx, u_prev: np.ndarray) -> list[list[BarrierRow]]:
-        """The filter's rows per barrier of :meth:`filter_barriers` at ``ctx``."""
+        """The filter's rows, one list per barrier of :meth:`filter_barriers`.
+
+        An input u is *safe* (passed unchanged) when it lies in the input and rate box
+        and satisfies every row ``row.a @ u >= row.b``.
+
+        Args:
+            ctx: Context at the env's current state.
+            u_prev: Input applied at the previous step [N, N m]. Shape (15,).
+        """
         barriers = self.filter_barriers()
         if self.barrier_model == "ecbf":
             return [b.rows(ctx) for b in barriers]

@@ -4,7 +4,7 @@ from aiauv_gym.control.barriers.actuation import ActuationIndexBarrier
 from aiauv_gym.control.barriers.base import Barrier, BarrierOutput
 from aiauv_gym.control.barriers.joint_limits import JointLimitBarriers
 from aiauv_gym.control.barriers.obstacle import SphereObstacleBarrier
-from aiauv_gym.control.barriers.rate_aware import RateAwareECBF, gains_from_poles
+from aiauv_gym.control.barriers.rate_aware import RateAwareECBF
 
 __all__ = [
     "ActuationIndexBarrier",
@@ -13,5 +13,4 @@ __all__ = [
     "JointLimitBarriers",
     "RateAwareECBF",
     "SphereObstacleBarrier",
-    "gains_from_poles",
 ]

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from aiauv_gym._validation import as_vector
 from aiauv_gym.control.barriers.base import Barrier, BarrierOutput
 from aiauv_gym.control.context import ControlContext
 from aiauv_gym.errors import ParameterError
+from aiauv_gym.model.rotations import cross3
 
 
 class SphereObstacleBarrier(Barrier):
@@ -52,15 +55,13 @@ class SphereObstacleBarrier(Barrier):
     def output(self, ctx: ControlContext) -> BarrierOutput:
         """Values and derivative structure."""
         diff = ctx.ee_position - self.center
-        dist = float(np.linalg.norm(diff))
-        if dist < 1e-9:
-            dist = 1e-9
+        dist = max(math.sqrt(diff @ diff), 1e-9)
         n = diff / dist
         r_e = ctx.ee_rotation
         v_e, w_e = ctx.ee_twist[:3], ctx.ee_twist[3:]
         p_dot = r_e @ v_e
         jac = n @ (r_e @ ctx.ee_jacobian[:3])
-        drift = n @ (r_e @ (ctx.ee_bias_acc[:3] + np.cross(w_e, v_e)))
+        drift = n @ (r_e @ (ctx.ee_bias_acc[:3] + cross3(w_e, v_e)))
         drift += (p_dot @ p_dot - (n @ p_dot) ** 2) / dist
         return BarrierOutput(
             np.array([dist - self.clearance]),

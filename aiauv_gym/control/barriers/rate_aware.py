@@ -1,65 +1,72 @@
-r"""Rate-aware ECBF rows: barriers of relative degree 3 when the input rate is bounded.
+r"""Rate-aware barrier rows: a sampled relative-degree-3 ECBF for rate-bounded inputs.
 
 Why. The ECBF row of :class:`~aiauv_gym.control.barriers.base.Barrier` is a condition
-on :math:`\ddot h = L_f^2 h + a\,u` (relative degree 2 in u). When the input may only
-change by :math:`\Delta u_{\max}` per control step, that row can demand an input the
-rate bound cannot reach in time: a joint torque built up towards a limit cannot be
-reversed before the limit, the QP goes infeasible and the barrier is crossed.
+on :math:`\ddot h = L_f^2 h + a\,u` (relative degree 2 in u). When the input can only
+change by :math:`\Delta u_{\max}` per control step, that row lets an agent build up
+an input towards a limit (say a joint torque) that cannot be reversed in time: the
+rows of several barriers then have no common solution inside the rate box, the QP
+falls back and the barrier is crossed.
 
-How. Treat the held input as part of the state and its rate
-:math:`v = \dot u \approx (u_k - u_{k-1})/\Delta t` as the new input. With
+State. Treat the held input as part of the state, :math:`z_k = (x_k, u_{k-1})`, and
+the new input :math:`u_k` (equivalently its change) as the decision. With
 
 .. math::
     \psi(x, u) = \ddot h = L_f^2 h(x) + a(x)\,u, \qquad a = J_h M^{-1} B,
 
-the third derivative is :math:`h^{(3)} = \phi(x, u) + a(x)\,v` with the drift
-:math:`\phi = \nabla_x \psi \cdot \dot x` (plus the small term
-:math:`\dot a\,u`, which :math:`\phi` includes), here obtained by a forward difference
-of :math:`\psi` along the flow under the held input :math:`u_{k-1}`:
+:math:`h` has relative degree 3 in the rate :math:`\dot u`: along a step with u held,
+:math:`h^{(3)} = \phi = \nabla_x \psi \cdot \dot x`. The drift :math:`\phi` is a
+forward difference of :math:`\psi` along the flow under the held input,
 
 .. math::
-    \phi \approx \frac{\psi(x + \epsilon \dot x, u_{k-1}) - \psi(x, u_{k-1})}{\epsilon},
-    \qquad \dot x = f(x) + g(x) u_{k-1}
+    \phi \approx \big(\psi(x + \epsilon \dot x, u_{k-1}) - \psi(x, u_{k-1})\big)/\epsilon,
+    \qquad \dot x = f(x) + g(x) u_{k-1},
 
-(one extra :func:`~aiauv_gym.control.context.build_context`, shared by every
-barrier; :math:`\dot x` itself comes from the context for free). The
-relative-degree-3 ECBF condition
+i.e. one extra :func:`~aiauv_gym.control.context.build_context`, shared by every
+barrier (:math:`\dot x` comes from the context for free).
 
-.. math::
-    h^{(3)} \ge -k_0 \tilde h - k_1 \dot h - k_2 \ddot h, \qquad
-    s^3 + k_2 s^2 + k_1 s + k_0 = (s + p_1)(s + p_2)(s + p_3),
-
-with :math:`\tilde h = h - \text{tightening}`, is discretised implicitly over one
-control period: :math:`v = (u - u_{k-1})/\Delta t` and the :math:`\ddot h` on the right
-is taken *after* the switch, :math:`\psi(x, u) = \psi_{k-1} + a (u - u_{k-1})`. This
-gives one row linear in u, written in units of :math:`\ddot h`,
+Barrier chain (high-order CBF, poles :math:`p_1, p_2, p_3 > 0`, :math:`\tilde h` = h
+minus the barrier's ``tightening``):
 
 .. math::
-    a\,u \;\ge\; a\,u_{k-1} + \frac{-\phi - k_0 \tilde h - k_1 \dot h
-        - k_2 \psi_{k-1}}{1/\Delta t + k_2},
-    \qquad \psi_{k-1} = \psi(x, u_{k-1}).
+    \psi_1 = \dot h + p_1 \tilde h, \qquad
+    \psi_2 = \dot\psi_1 + p_2 \psi_1 = \ddot h + (p_1 + p_2)\dot h + p_1 p_2 \tilde h.
 
-Why this is the right condition. If every row holds, the exponential chain
+If :math:`\psi_2(t) \ge 0` for all t and :math:`\psi_1, \tilde h \ge 0` at the start,
+then :math:`\psi_1 \ge 0` and :math:`\tilde h \ge 0` for all t (each is the solution of
+a stable first-order ODE driven by a non-negative term). :math:`\psi_2` contains
+:math:`\ddot h`, which jumps by :math:`a (u_k - u_{k-1})` when the input switches,
+so the condition is imposed on the sampled system at the two instants that bound a
+zero-order-hold step:
 
-.. math::
-    \psi_1 = \dot h + p_1 \tilde h, \quad \psi_2 = \dot\psi_1 + p_2 \psi_1, \quad
-    \dot\psi_2 + p_3 \psi_2 \ge 0
+* just after the switch: :math:`\psi_2(t_k^+) \ge 0`;
+* one step ahead: :math:`\psi_2(t_{k+1}) \ge e^{-p_3 \Delta t}\, \psi_2(t_k)`, a
+  discrete exponential CBF, with the step predicted by the Taylor expansion
+  :math:`h^{(3)} = \phi` (:math:`\tilde h_{k+1} = \tilde h + \Delta t \dot h +
+  \tfrac{\Delta t^2}{2}\psi^+ + \tfrac{\Delta t^3}{6}\phi`, and so on).
 
-makes :math:`\{\psi_2 \ge 0\} \cap \{\psi_1 \ge 0\} \cap \{\tilde h \ge 0\}` forward
-invariant (high-order CBF argument), and, unlike the relative-degree-2 row, the
-constraint now bounds the *input itself* near the boundary: :math:`\psi_2 \ge 0`
-is :math:`\ddot h \ge -(p_1 + p_2)\dot h - p_1 p_2 \tilde h`, so a torque towards a
-limit is forced down while there is still room, at a rate the new input v (the rate
-bound) can deliver. Braking is started early enough because the required jerk
-:math:`a v` is what the row asks for, not an acceleration jump.
+Both are affine in :math:`\psi^+ = \psi(x_k, u_k)` with positive coefficients, so they
+merge into one lower bound :math:`\psi^+ \ge \psi_{\text{req}}` and one row per scalar
+barrier, in units of :math:`\ddot h`:
 
-What is not guaranteed. The rate bound is now an input bound of the augmented system,
-and the input bound :math:`|u| \le u_{\max}` a state bound; neither enters the
-condition, so a QP can still become infeasible (the hierarchy's fallback ladder then
-applies). Slow poles keep the demanded jerk small; the safety-filter tests measure the
-fallback rate under worst-case agents. The default poles (1, 2, 3) [1/s] give
-:math:`p \Delta t \le 0.3` for :math:`\Delta t = 0.1` s, well inside the range where
-the implicit discrete loop is stable and close to the continuous one.
+.. math:: a\, u_k \;\ge\; a\, u_{k-1} + \psi_{\text{req}} - \psi(x_k, u_{k-1}).
+
+Why it helps under a rate bound. :math:`\psi_2 \ge 0` bounds :math:`\ddot h` (the input
+itself) by the state, so an input towards a limit is taken back while the barrier
+still has room, at most one rate step at a time, instead of being demanded all at
+once. The one-step condition is a decay *ratio*, which a rate-limited input can always
+follow while :math:`\psi_2` is far from zero. (A condition like
+:math:`\psi_2(t_k^+) \ge e^{-p_3 \Delta t}\psi_2(t_k)` instead of the first bullet would
+make the windows of a joint's lower and upper limit so narrow that the drift alone
+empties them; measured, it caused more fallbacks.)
+
+What is not guaranteed. The rate bound is an input bound of the augmented system and
+:math:`|u| \le u_{\max}` a state bound; neither enters the chain, the Taylor step
+ignores how :math:`\phi` changes with :math:`u_k` (fast, damped joint modes make that
+visible at 0.1 s), and rows of different barriers compete for the same inputs. So a
+QP can still be infeasible (the hierarchy's fallback ladder applies) and h can dip by a
+few hundredths, which the filter's ``tightening`` margins absorb. The default poles
+(1, 2, 6) [1/s] were the best of (1, 2, 3), (2, 3, 4), (1, 2, 6), (2, 4, 8) on the
+worst-case agents of ``tests/test_safety_filter.py``.
 """
 
 from __future__ import annotations
@@ -76,21 +83,13 @@ from aiauv_gym.model import AIAUV
 from aiauv_gym.model.dynamics import kinematic_rates
 
 
-def gains_from_poles(poles: Sequence[float]) -> tuple[float, float, float]:
-    r"""``(k_0, k_1, k_2)`` of :math:`(s + p_1)(s + p_2)(s + p_3)`; every pole > 0 [1/s]."""
-    p = np.asarray(poles, dtype=float)
-    if p.shape != (3,) or not np.all(np.isfinite(p)) or np.any(p <= 0):
-        raise ParameterError(f"need three finite poles > 0, got {poles}")
-    return float(p.prod()), float(p[0] * p[1] + p[0] * p[2] + p[1] * p[2]), float(p.sum())
-
-
 class RateAwareECBF:
-    """Build relative-degree-3 ECBF rows for any :class:`Barrier` (see the module doc).
+    """Build sampled relative-degree-3 ECBF rows for any :class:`Barrier` (module doc).
 
     Args:
         model: The vehicle model (for the context along the flow).
         dt: Control period over which the input is held [s].
-        poles: Poles p_1, p_2, p_3 > 0 of the barrier's closed loop [1/s].
+        poles: Poles p_1, p_2, p_3 > 0 of the barrier chain [1/s].
         eps: Time step of the finite difference of psi along the flow [s].
 
     Raises:
@@ -101,22 +100,22 @@ class RateAwareECBF:
         self,
         model: AIAUV,
         dt: float,
-        poles: Sequence[float] = (1.0, 2.0, 3.0),
+        poles: Sequence[float] = (1.0, 2.0, 6.0),
         eps: float = 1e-3,
-        check_lower: bool = False,
     ) -> None:
         if not (dt > 0 and np.isfinite(dt) and eps > 0 and np.isfinite(eps)):
             raise ParameterError(f"dt and eps must be positive and finite, got {dt}, {eps}")
+        p = np.asarray(poles, dtype=float)
+        if p.shape != (3,) or not np.all(np.isfinite(p)) or np.any(p <= 0):
+            raise ParameterError(f"need three finite poles > 0, got {poles}")
         self.model = model
         self.dt = float(dt)
         self.eps = float(eps)
-        self.poles = tuple(float(p) for p in poles)
-        self.gains = gains_from_poles(self.poles)
-        self.check_lower = bool(check_lower)
+        self.poles = (float(p[0]), float(p[1]), float(p[2]))
 
-    def flow_context(self, ctx: ControlContext, u_prev: np.ndarray) -> ControlContext:
-        """Context at ``x + eps * x_dot`` with ``x_dot = f(x) + g(x) u_prev``."""
-        zeta_dot = ctx.terms.zeta_drift + ctx.terms.zeta_input @ u_prev
+    def flow_context(self, ctx: ControlContext, u: np.ndarray) -> ControlContext:
+        """Context at ``x + eps * x_dot`` with ``x_dot = f(x) + g(x) u``."""
+        zeta_dot = ctx.terms.zeta_drift + ctx.terms.zeta_input @ u
         x_dot = np.concatenate([kinematic_rates(ctx.x, self.model.n_joints), zeta_dot])
         return build_context(self.model, ctx.x + self.eps * x_dot, ctx.t + self.eps)
 
@@ -136,56 +135,46 @@ class RateAwareECBF:
             outputs: ``barrier.output(ctx)`` of each barrier, if already computed.
 
         Returns:
-            One :class:`BarrierRow` per scalar barrier, a in units of h_ddot per input.
+            One :class:`BarrierRow` per scalar barrier; a = J_h M^-1 B, b in units
+            of h_ddot.
         """
         u_prev = np.asarray(u_prev, dtype=np.float64)
         outs = [b.output(ctx) for b in barriers] if outputs is None else list(outputs)
         ctx_eps = self.flow_context(ctx, u_prev)
         rows: list[BarrierRow] = []
         for barrier, out in zip(barriers, outs, strict=True):
-            rows.extend(self._barrier_rows(barrier, out, ctx, ctx_eps, u_prev))
+            a, psi = self.psi(out, ctx, u_prev)
+            _, psi_eps = self.psi(barrier.output(ctx_eps), ctx_eps, u_prev)
+            phi = (psi_eps - psi) / self.eps
+            b = a @ u_prev + self.required_psi(out.h - barrier.tightening, out.h_dot, psi, phi)
+            b -= psi
+            rows.extend(
+                BarrierRow(a[i], float(b[i]), barrier.slack_weight, barrier.names[i])
+                for i in range(barrier.size)
+            )
         return rows
-
-    def _barrier_rows(
-        self,
-        barrier: Barrier,
-        out: BarrierOutput,
-        ctx: ControlContext,
-        ctx_eps: ControlContext,
-        u_prev: np.ndarray,
-    ) -> list[BarrierRow]:
-        a, psi = self.psi(out, ctx, u_prev)
-        _, psi_eps = self.psi(barrier.output(ctx_eps), ctx_eps, u_prev)
-        phi = (psi_eps - psi) / self.eps
-        need = self.required_psi(out.h - barrier.tightening, out.h_dot, psi, phi)
-        b = a @ u_prev + need - psi
-        return [
-            BarrierRow(a[i], float(b[i]), barrier.slack_weight, barrier.names[i])
-            for i in range(barrier.size)
-        ]
 
     def required_psi(
         self, h: np.ndarray, h_dot: np.ndarray, psi: np.ndarray, phi: np.ndarray
     ) -> np.ndarray:
-        """Smallest h_ddot right after the switch that meets every sampled condition."""
+        r"""Smallest :math:`\psi^+ = \ddot h(t_k^+)` meeting both sampled conditions.
+
+        Args:
+            h: Tightened barrier values :math:`\tilde h`. Shape (k,).
+            h_dot: :math:`\dot h`. Shape (k,).
+            psi: :math:`\ddot h` under the held input :math:`u_{k-1}`. Shape (k,).
+            phi: :math:`h^{(3)}` along the flow under :math:`u_{k-1}`. Shape (k,).
+        """
         (p1, p2, p3), t = self.poles, self.dt
         c1, c0 = p1 + p2, p1 * p2
-        g1, g2, g3 = (np.exp(-p * t) for p in (p1, p2, p3))
-        chain2 = psi + c1 * h_dot + c0 * h
-        # post-switch: psi2(t_k+) >= g3 psi2(t_k)
-        need = g3 * chain2 - c1 * h_dot - c0 * h
-        # one step ahead: psi2(t_k+1) >= g3 psi2(t_k), Taylor with h''' = phi
-        h1 = h + t * h_dot + t**3 / 6 * phi
-        hd1 = h_dot + t**2 / 2 * phi
-        rest = t * phi + c1 * hd1 + c0 * h1
-        coef = 1.0 + c1 * t + c0 * t**2 / 2
-        need = np.maximum(need, (g3 * chain2 - rest) / coef)
-        if self.check_lower:
-            chain1 = h_dot + p1 * h
-            rest1 = hd1 + p1 * h1
-            need = np.maximum(need, (g2 * chain1 - rest1) / (t + p1 * t**2 / 2))
-            need = np.maximum(need, (g1 * h - h1) / (t**2 / 2))
-        return need
+        chain = psi + c1 * h_dot + c0 * h
+        after_switch = -c1 * h_dot - c0 * h
+        h_next = h + t * h_dot + t**3 / 6.0 * phi  # minus the (t^2 / 2) psi+ term
+        hd_next = h_dot + t**2 / 2.0 * phi  # minus the t psi+ term
+        rest = t * phi + c1 * hd_next + c0 * h_next
+        coef = 1.0 + c1 * t + c0 * t**2 / 2.0
+        one_step = (np.exp(-p3 * t) * chain - rest) / coef
+        return np.maximum(after_switch, one_step)
 
     @staticmethod
     def psi(

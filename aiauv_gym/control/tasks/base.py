@@ -28,11 +28,13 @@ instead (a relative decay rate, more aggressive at large errors) and
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from typing import NamedTuple
 
 import numpy as np
 
+from aiauv_gym._validation import as_vector
 from aiauv_gym.control.clf import RESCLF
 from aiauv_gym.control.context import ControlContext
 from aiauv_gym.control.hierarchy import CLFRow
@@ -120,13 +122,34 @@ class EqualityTask(ABC):
     def clf_row(self, ctx: ControlContext, io: IOTerms | None = None) -> CLFRow:
         """The relaxed RES-CLF row L_f V + L_g V u <= -gamma/eps V + delta (5.69)."""
         io = self.io_terms(ctx) if io is None else io
-        a, rhs = self.clf.constraint(io.eta, io.A, io.b)
+        a, rhs, v = self.clf.row_terms(io.eta, io.A, io.b)
         if self.normalization != "none":
-            v = max(self.clf.value(io.eta), self.value_floor)
-            scale = 1.0 / (np.sqrt(v) if self.normalization == "sqrt" else v)
+            v = max(v, self.value_floor)
+            scale = 1.0 / (math.sqrt(v) if self.normalization == "sqrt" else v)
             a, rhs = a * scale, rhs * scale
         return CLFRow(a, rhs, self.weight, self.name)
 
     def error_norm(self, ctx: ControlContext) -> float:
         """||y|| at the context's state."""
         return float(np.linalg.norm(self.output(ctx).y))
+
+
+class PositionTask(EqualityTask):
+    """A 3-D position task of relative degree 2 with a translational reference.
+
+    Subclasses implement :meth:`output` with ``self.p_d``, ``self.v_d``, ``self.a_d``.
+    """
+
+    def __init__(self, name: str, epsilon: float, weight: float, normalization: str = "sqrt"):
+        super().__init__(name, 3, 2, epsilon, weight, normalization)
+        self.set_reference(np.zeros(3))
+
+    def set_reference(
+        self, position: object, velocity: object = None, acceleration: object = None
+    ) -> None:
+        """Desired position p_d [m], velocity [m/s], acceleration [m/s^2], world frame."""
+        self.p_d = as_vector(position, 3, "position")
+        self.v_d = np.zeros(3) if velocity is None else as_vector(velocity, 3, "velocity")
+        self.a_d = (
+            np.zeros(3) if acceleration is None else as_vector(acceleration, 3, "acceleration")
+        )

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from aiauv_gym._validation import as_vector
 from aiauv_gym.control.context import ControlContext
-from aiauv_gym.control.tasks.base import EqualityTask, TaskOutput
+from aiauv_gym.control.tasks.base import PositionTask, TaskOutput
+from aiauv_gym.model.rotations import cross3
 
 
-class BasePositionTask(EqualityTask):
+class BasePositionTask(PositionTask):
     r"""y = p_b - p_b,d in the world frame [m], relative degree 2.
 
     .. math:: \dot y = R_b v_b - \dot p_d, \quad
@@ -23,16 +23,7 @@ class BasePositionTask(EqualityTask):
         name: str = "base_position",
         normalization: str = "sqrt",
     ):
-        super().__init__(name, 3, 2, epsilon, weight, normalization)
-        self.set_reference(np.zeros(3))
-
-    def set_reference(self, position: object, velocity: object = None, acceleration: object = None):
-        """Desired base position [m], velocity [m/s], acceleration [m/s^2], world frame."""
-        self.p_d = as_vector(position, 3, "position")
-        self.v_d = np.zeros(3) if velocity is None else as_vector(velocity, 3, "velocity")
-        self.a_d = (
-            np.zeros(3) if acceleration is None else as_vector(acceleration, 3, "acceleration")
-        )
+        super().__init__(name, epsilon, weight, normalization)
 
     def output(self, ctx: ControlContext) -> TaskOutput:
         """Error, derivative and second-derivative structure."""
@@ -40,5 +31,5 @@ class BasePositionTask(EqualityTask):
         v_b, w_b = ctx.zeta[:3], ctx.zeta[3:6]
         jac = np.zeros((3, ctx.n_dof))
         jac[:, :3] = r_b
-        drift = r_b @ np.cross(w_b, v_b) - self.a_d
+        drift = r_b @ cross3(w_b, v_b) - self.a_d
         return TaskOutput(ctx.x[:3] - self.p_d, r_b @ v_b - self.v_d, jac, drift)

@@ -23,12 +23,20 @@ Differentiating once more, with omega_e_dot = R_e (dJ_e/dt zeta + J_e zeta_dot)_
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from aiauv_gym._validation import as_vector
 from aiauv_gym.control.context import ControlContext
 from aiauv_gym.control.tasks.base import EqualityTask, TaskOutput
 from aiauv_gym.errors import NonFiniteError
-from aiauv_gym.model.rotations import quat_conjugate, quat_multiply, quat_to_rot, rot_to_quat, skew
+from aiauv_gym.model.rotations import (
+    cross3,
+    quat_conjugate,
+    quat_multiply,
+    quat_to_rot,
+    rot_to_quat,
+    skew,
+)
 
 
 class EndEffectorAttitudeTask(EqualityTask):
@@ -77,23 +85,40 @@ class EndEffectorAttitudeTask(EqualityTask):
 
     def error_quaternion(self, ctx: ControlContext) -> np.ndarray:
         """q~ = q_d (x) q_e*, sign chosen with eta~ >= 0."""
-        q_t = quat_multiply(self.q_d, quat_conjugate(rot_to_quat(ctx.ee_rotation)))
-        return q_t if q_t[0] >= 0 else -q_t
+        return _error_quaternion(self.q_d, ctx.ee_rotation)
 
     def output(self, ctx: ControlContext) -> TaskOutput:
         """Error, derivative and second-derivative structure."""
-        q_t = self.error_quaternion(ctx)
-        eta, eps = q_t[0], q_t[1:]
-        r_e = ctx.ee_rotation
-        w_e = r_e @ ctx.ee_twist[3:]
-        w_d, dw_d = self.omega_d, self.omega_dot_d
-        s_eps = skew(eps)
-        eps_dot = 0.5 * (eta * (w_d - w_e) - s_eps @ (w_d + w_e))
-        eta_dot = -0.5 * eps @ (w_d - w_e)
-        gain = -0.5 * (eta * np.eye(3) + s_eps)
-        jac = gain @ (r_e @ ctx.ee_jacobian[3:])
-        drift = 0.5 * (
-            eta_dot * (w_d - w_e) + eta * dw_d - np.cross(eps_dot, w_d + w_e) - s_eps @ dw_d
+        eps, eps_dot, jac, drift = _attitude_terms(
+            self.q_d,
+            ctx.ee_rotation,
+            ctx.ee_twist,
+            ctx.ee_jacobian,
+            ctx.ee_bias_acc,
+            self.omega_d,
+            self.omega_dot_d,
         )
-        drift = drift + gain @ (r_e @ ctx.ee_bias_acc[3:])
         return TaskOutput(eps, eps_dot, jac, drift)
+
+
+@njit(cache=True, nogil=True)
+def _error_quaternion(q_d: np.ndarray, r_e: np.ndarray) -> np.ndarray:
+    q_t = quat_multiply(q_d, quat_conjugate(rot_to_quat(r_e)))
+    return q_t if q_t[0] >= 0 else -q_t
+
+
+@njit(cache=True, nogil=True)
+def _attitude_terms(q_d, r_e, twist, jac_e, bias_e, w_d, dw_d):
+    """(y, y_dot, J_y, d) of the attitude error; see the module docstring."""
+    q_t = _error_quaternion(q_d, r_e)
+    eta, eps = q_t[0], q_t[1:].copy()
+    w_e = r_e @ np.ascontiguousarray(twist[3:])
+    s_eps = skew(eps)
+    w_sum, w_diff = w_d + w_e, w_d - w_e
+    eps_dot = 0.5 * (eta * w_diff - s_eps @ w_sum)
+    eta_dot = -0.5 * (eps @ w_diff)
+    gain = -0.5 * (eta * np.eye(3) + s_eps)
+    jac = gain @ (r_e @ np.ascontiguousarray(jac_e[3:]))
+    drift = 0.5 * (eta_dot * w_diff + eta * dw_d - cross3(eps_dot, w_sum) - s_eps @ dw_d)
+    drift += gain @ (r_e @ np.ascontiguousarray(bias_e[3:]))
+    return eps, eps_dot, jac, drift

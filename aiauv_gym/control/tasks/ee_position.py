@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-import numpy as np
-
-from aiauv_gym._validation import as_vector
 from aiauv_gym.control.context import ControlContext
-from aiauv_gym.control.tasks.base import EqualityTask, TaskOutput
+from aiauv_gym.control.tasks.base import PositionTask, TaskOutput
+from aiauv_gym.model.rotations import cross3
 
 
-class EndEffectorPositionTask(EqualityTask):
+class EndEffectorPositionTask(PositionTask):
     r"""y = p_e - p_d in the world frame [m], relative degree 2.
 
     .. math::
@@ -27,21 +25,12 @@ class EndEffectorPositionTask(EqualityTask):
         name: str = "ee_position",
         normalization: str = "sqrt",
     ):
-        super().__init__(name, 3, 2, epsilon, weight, normalization)
-        self.set_reference(np.zeros(3))
-
-    def set_reference(self, position: object, velocity: object = None, acceleration: object = None):
-        """Desired position p_d [m], velocity [m/s], acceleration [m/s^2], world frame."""
-        self.p_d = as_vector(position, 3, "position")
-        self.v_d = np.zeros(3) if velocity is None else as_vector(velocity, 3, "velocity")
-        self.a_d = (
-            np.zeros(3) if acceleration is None else as_vector(acceleration, 3, "acceleration")
-        )
+        super().__init__(name, epsilon, weight, normalization)
 
     def output(self, ctx: ControlContext) -> TaskOutput:
         """Error, derivative and second-derivative structure."""
         r_e = ctx.ee_rotation
         v_e, w_e = ctx.ee_twist[:3], ctx.ee_twist[3:]
         jac = r_e @ ctx.ee_jacobian[:3]
-        drift = r_e @ (ctx.ee_bias_acc[:3] + np.cross(w_e, v_e)) - self.a_d
+        drift = r_e @ (ctx.ee_bias_acc[:3] + cross3(w_e, v_e)) - self.a_d
         return TaskOutput(ctx.ee_position - self.p_d, r_e @ v_e - self.v_d, jac, drift)
