@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import importlib.util
 import time
 from pathlib import Path
 
@@ -74,8 +75,9 @@ class EpisodeCSV(BaseCallback):
         return {"return": 0.0, "cost": 0.0, "interventions": 0, "length": 0}
 
     def _on_step(self) -> bool:
-        for i, (info, r, done) in enumerate(zip(self.locals["infos"], self.locals["rewards"],
-                                                 self.locals["dones"], strict=True)):
+        for i, (info, r, done) in enumerate(
+            zip(self.locals["infos"], self.locals["rewards"], self.locals["dones"], strict=True)
+        ):
             acc = self._acc[i]
             acc["return"] += float(r)
             acc["cost"] += float(info.get("cost", 0.0))
@@ -83,8 +85,14 @@ class EpisodeCSV(BaseCallback):
             acc["length"] += 1
             if done:
                 self._episode += 1
-                self._writer.writerow({"episode": self._episode, "timestep": self.num_timesteps,
-                                       "wall_s": round(time.perf_counter() - self._t0, 2), **acc})
+                self._writer.writerow(
+                    {
+                        "episode": self._episode,
+                        "timestep": self.num_timesteps,
+                        "wall_s": round(time.perf_counter() - self._t0, 2),
+                        **acc,
+                    }
+                )
                 self._file.flush()
                 self._acc[i] = self._zero()
         return True
@@ -111,22 +119,37 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--algo", choices=("ppo", "sac"), default="ppo")
     p.add_argument("--env-id", default="aiauv_gym/AIAUVReach-v0")
-    p.add_argument("--filter", dest="filter", action="store_true", default=True,
-                   help="train under the safety filter (default)")
+    p.add_argument(
+        "--filter",
+        dest="filter",
+        action="store_true",
+        default=True,
+        help="train under the safety filter (default)",
+    )
     p.add_argument("--no-filter", dest="filter", action="store_false")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--timesteps", type=int, default=200_000)
     p.add_argument("--n-envs", type=int, default=1)
-    p.add_argument("--episode-steps", type=int, default=None,
-                   help="override max_episode_steps (default: the registered 600)")
+    p.add_argument(
+        "--episode-steps",
+        type=int,
+        default=None,
+        help="override max_episode_steps (default: the registered 600)",
+    )
     p.add_argument("--eval-freq", type=int, default=10_000)
     p.add_argument("--eval-episodes", type=int, default=3)
     p.add_argument("--checkpoint-freq", type=int, default=50_000)
-    p.add_argument("--tensorboard", action="store_true")
+    p.add_argument(
+        "--tensorboard",
+        action="store_true",
+        help="write TensorBoard logs (needs the [tensorboard] extra)",
+    )
     p.add_argument("--quick", action="store_true", help="tiny smoke run (< 2 min)")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--out", type=Path, default=None)
     args = p.parse_args(argv)
+    if args.tensorboard and importlib.util.find_spec("tensorboard") is None:
+        p.error("--tensorboard needs TensorBoard: pip install -e '.[tensorboard]'")
     if args.quick:
         args.timesteps, args.episode_steps = 1024, 64
         args.eval_freq, args.eval_episodes, args.checkpoint_freq = 256, 1, 256
@@ -138,10 +161,23 @@ def build_model(args: argparse.Namespace, env, out: Path):
     tb = str(out / "tb") if args.tensorboard else None
     if args.algo == "ppo":
         n_steps = 128 if args.quick else 2048
-        return PPO("MlpPolicy", env, n_steps=n_steps, batch_size=64, seed=args.seed,
-                   tensorboard_log=tb, verbose=0)
-    return SAC("MlpPolicy", env, learning_starts=100 if args.quick else 1000, seed=args.seed,
-               tensorboard_log=tb, verbose=0)
+        return PPO(
+            "MlpPolicy",
+            env,
+            n_steps=n_steps,
+            batch_size=64,
+            seed=args.seed,
+            tensorboard_log=tb,
+            verbose=0,
+        )
+    return SAC(
+        "MlpPolicy",
+        env,
+        learning_starts=100 if args.quick else 1000,
+        seed=args.seed,
+        tensorboard_log=tb,
+        verbose=0,
+    )
 
 
 def main(argv: list[str] | None = None) -> Path:
@@ -158,8 +194,14 @@ def main(argv: list[str] | None = None) -> Path:
     model = build_model(args, env, out)
     callbacks = [
         EpisodeCSV(out / "episodes.csv"),
-        EvalCallback(eval_env, n_eval_episodes=args.eval_episodes, eval_freq=args.eval_freq,
-                     log_path=str(out), best_model_save_path=str(out), verbose=0),
+        EvalCallback(
+            eval_env,
+            n_eval_episodes=args.eval_episodes,
+            eval_freq=args.eval_freq,
+            log_path=str(out),
+            best_model_save_path=str(out),
+            verbose=0,
+        ),
         CheckpointCallback(args.checkpoint_freq, str(out / "checkpoints"), name_prefix=tag),
     ]
     if not args.no_progress:

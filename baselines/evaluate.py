@@ -27,8 +27,16 @@ from aiauv_gym.wrappers import SafetyFilter
 from baselines.policies import RandomPolicy, ReferencePolicy, ZeroPolicy
 
 register_envs()
-COLUMNS = ("policy", "filter", "return", "success_rate", "cost_per_episode", "min_barrier",
-           "intervention_rate", "step_ms")
+COLUMNS = (
+    "policy",
+    "filter",
+    "return",
+    "success_rate",
+    "cost_per_episode",
+    "min_barrier",
+    "intervention_rate",
+    "step_ms",
+)
 
 
 def run_episodes(env: gym.Env, policy, seeds: list[int]) -> dict[str, float]:

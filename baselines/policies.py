@@ -115,7 +115,7 @@ class ReferencePolicy:
         tasks.base_position.set_reference(slot["base"] if self.hold_base else data["x"][:3])
         ctrl.u_prev = np.clip(data["u_prev"], -self.input_limit, self.input_limit)
         step = ctrl.compute(data["x"])
-        self.last_steps[index:index + 1] = [step]
+        self.last_steps[index : index + 1] = [step]
         return (step.u / self.input_limit).astype(np.float32)
 
     def predict(

@@ -67,8 +67,10 @@ def main() -> None:
         "env + reference controller (hierarchical)": timed(ref_env, ref_action, args.steps),
     }
     targets = {"raw env (random actions)": 2000, "env + SafetyFilter (random actions)": 1000}
-    print(f"machine: {platform.processor() or platform.machine()}, python "
-          f"{platform.python_version()}, {args.steps} steps each, median of 5 blocks\n")
+    print(
+        f"machine: {platform.processor() or platform.machine()}, python "
+        f"{platform.python_version()}, {args.steps} steps each, median of 5 blocks\n"
+    )
     print("| configuration | steps/s | target | ratio to raw |")
     print("|---|---|---|---|")
     base = results["raw env (random actions)"]

@@ -148,3 +148,15 @@ def test_bad_shapes_raise():
         clf.constraint(eta, np.full((3, 5), np.inf), b)
     with pytest.raises(NonFiniteError):
         clf.value(np.full(6, np.nan))
+
+
+def test_row_terms_equal_the_checked_constraint_and_value():
+    rng = np.random.default_rng(42)
+    for degree in (1, 2):
+        clf = RESCLF(3, degree, 0.7)
+        eta, A, b = rng.normal(size=3 * degree), rng.normal(size=(3, 5)), rng.normal(size=3)
+        a, rhs, v = clf.row_terms(eta, A, b)
+        row = clf.constraint(eta, A, b)
+        np.testing.assert_allclose(a, row.a, rtol=1e-12)
+        assert rhs == pytest.approx(row.rhs, rel=1e-12)
+        assert v == pytest.approx(clf.value(eta), rel=1e-12)

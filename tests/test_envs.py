@@ -89,8 +89,9 @@ def test_unwrapped_attributes_and_reset_options():
     base = env.unwrapped
     x0 = base.model.initial_state(theta=[0.5, 0, 0.5, 0, 0.5, 0, 0.5, 0])
     target = TargetPose(np.array([1.0, 1.0, 0.0]), np.array([1.0, 0, 0, 0]))
-    env.reset(seed=0, options={"state": x0, "target": target,
-                               "obstacles": [((5.0, 5.0, 0.0), 0.3)]})
+    env.reset(
+        seed=0, options={"state": x0, "target": target, "obstacles": [((5.0, 5.0, 0.0), 0.3)]}
+    )
     assert np.array_equal(base.state, x0)
     assert np.array_equal(base.target.position, target.position)
     assert base.obstacles[0][1] == 0.3 and base.dt == 0.1
@@ -123,3 +124,20 @@ def test_rgb_render_headless():
     frame = env.render()
     assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
     env.close()
+
+
+def test_alive_reward_stops_when_the_episode_leaves_the_valid_domain():
+    """Leaving the valid domain ends the episode and forfeits the per-step alive reward."""
+    env = gym.make("aiauv_gym/AIAUVReach-v0", w_alive=2.0)
+    env.reset(seed=3)
+    action = np.zeros(15, dtype=np.float32)
+    action[7:] = 1.0  # every joint torque at full scale: joints run past their domain
+    alive = []
+    for _ in range(200):
+        _, _, terminated, truncated, info = env.step(action)
+        alive.append(info["reward_alive"])
+        if terminated or truncated:
+            break
+    assert terminated and info["out_of_domain"]
+    assert alive[-1] == 0.0
+    assert all(a == 2.0 for a in alive[:-1]) and len(alive) > 1

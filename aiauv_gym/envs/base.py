@@ -323,6 +323,7 @@ class AIAUVBaseEnv(gym.Env):
         self._obstacles = [(np.asarray(c, dtype=float).copy(), float(r)) for c, r in spec.obstacles]
         self._barriers = self._make_barriers(self._obstacles)
         self._u_prev = np.zeros(self.n_inputs)
+        self._healthy = True
         self._t = 0.0
         self._start_position = self._x[:3].copy()
         self._update_context()
@@ -369,9 +370,10 @@ class AIAUVBaseEnv(gym.Env):
         self._t += self.dt
         self._u_prev = u
         self._update_context()
+        out_of_domain = diverged or not self._in_domain()
+        self._healthy = not out_of_domain
         terms = self._reward_terms(u, u - u_before)
         reward = float(sum(terms.values()))
-        out_of_domain = diverged or not self._in_domain()
         violated = bool(np.min(self._h) < 0.0)
         terminated = out_of_domain or (self.terminate_on_violation and violated)
         info = self._info(terms)

@@ -60,8 +60,11 @@ class AIAUVReachEnv(AIAUVBaseEnv):
     =======  ===========================  ======================================  =========
 
     ## Rewards
-    ``reward = tracking + effort + rate + success`` with
+    ``reward = alive + tracking + effort + rate + success`` with
 
+    * ``alive = w_alive`` every step the vehicle is in its valid domain (Gymnasium's
+      ``healthy_reward`` convention: without it the step penalties below would make
+      leaving the valid domain early, which ends the episode, the best strategy)
     * ``tracking = -w_tracking (||p_e - p_d|| + attitude_weight ||eps~||)``
     * ``effort = -w_effort mean((u / 50)^2)``
     * ``rate = -w_rate mean((du / du_max)^2)``
@@ -94,6 +97,7 @@ class AIAUVReachEnv(AIAUVBaseEnv):
     ``terminate_on_violation``, ...), plus:
 
     Args:
+        w_alive: Reward per step inside the valid domain.
         w_tracking: Weight of the tracking term [1/m].
         attitude_weight: Relative weight of the attitude error in tracking.
         w_effort: Weight of the effort term.
@@ -113,6 +117,7 @@ class AIAUVReachEnv(AIAUVBaseEnv):
 
     def __init__(
         self,
+        w_alive: float = 1.0,
         w_tracking: float = 1.0,
         attitude_weight: float = 0.5,
         w_effort: float = 0.1,
@@ -126,6 +131,7 @@ class AIAUVReachEnv(AIAUVBaseEnv):
         joint_noise: float = 0.15,
         **kwargs,
     ) -> None:
+        self.w_alive = _check_weight(w_alive, "w_alive")
         self.w_tracking = _check_weight(w_tracking, "w_tracking")
         self.attitude_weight = _check_weight(attitude_weight, "attitude_weight")
         self.w_effort = _check_weight(w_effort, "w_effort")
@@ -171,6 +177,7 @@ class AIAUVReachEnv(AIAUVBaseEnv):
         att = float(np.linalg.norm(self._att_err))
         rate_scale = min(self.du_max, 2.0 * self.input_limit)
         return {
+            "alive": self.w_alive * float(self._healthy),
             "tracking": -self.w_tracking * (err + self.attitude_weight * att),
             "effort": -self.w_effort * float(np.mean((u / self.input_limit) ** 2)),
             "rate": -self.w_rate * float(np.mean((du / rate_scale) ** 2)),

@@ -30,7 +30,7 @@ class AIAUVStationKeepingEnv(AIAUVReachEnv):
     ``observation_structure``); the target is the start pose.
 
     ## Rewards
-    ``reward = tracking + base + effort + rate + success``: the reach terms, with
+    ``reward = alive + tracking + base + effort + rate + success``: the reach terms, with
     ``base = -w_base ||p_b - p_b,0||`` and success when the end-effector is within
     tolerance and the base within ``base_tolerance`` [m].
 
