@@ -196,3 +196,25 @@ def test_filter_pickles():
     clone = pickle.loads(pickle.dumps(env))
     a = np.full(15, 0.2, np.float32)
     assert np.array_equal(env.step(a)[0], clone.step(a)[0])
+
+
+def _make_filtered_env():
+    from aiauv_gym.registration import register_envs as _register
+
+    _register()
+    return SafetyFilter(gym.make(ENV))
+
+
+def test_subproc_vec_env_runs_the_filter_in_worker_processes():
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    venv = SubprocVecEnv([_make_filtered_env for _ in range(2)], start_method="fork")
+    try:
+        venv.seed(0)
+        venv.reset()
+        for _ in range(3):
+            _, _, _, infos = venv.step(np.full((2, 15), 0.5, np.float32))
+        assert all(i["safety"]["applied_action"].shape == (15,) for i in infos)
+        assert all(i["min_barrier"] >= TOL for i in infos)
+    finally:
+        venv.close()

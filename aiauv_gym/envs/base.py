@@ -35,7 +35,7 @@ from aiauv_gym.control.barriers import (
 from aiauv_gym.control.context import ControlContext, build_context
 from aiauv_gym.errors import ConfigurationError, InputShapeError, NonFiniteError
 from aiauv_gym.model import AIAUV
-from aiauv_gym.model.rotations import quat_conjugate, quat_multiply, rot_to_quat
+from aiauv_gym.model.rotations import attitude_error_quaternion, quat_multiply, rot_to_quat
 
 THETA0 = np.array([np.pi / 6, 0.0] * 4)
 """Nominal joint angles [rad] of the thesis start (actuation index about 0.21)."""
@@ -63,8 +63,7 @@ class EpisodeSpec(NamedTuple):
 
 def attitude_error(q_d: np.ndarray, rotation: np.ndarray) -> np.ndarray:
     """Vector part of q_d (x) q_e*, sign chosen with eta >= 0 (dimensionless). Shape (3,)."""
-    q_t = quat_multiply(q_d, quat_conjugate(rot_to_quat(rotation)))
-    return q_t[1:] if q_t[0] >= 0 else -q_t[1:]
+    return attitude_error_quaternion(q_d, rotation)[1:]
 
 
 def _check_weight(value: float, name: str) -> float:

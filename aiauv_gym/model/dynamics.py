@@ -146,8 +146,16 @@ def link_bias_wrench(
     mi: np.ndarray, dlin: np.ndarray, dquad: np.ndarray, twist: np.ndarray, acc: np.ndarray
 ) -> np.ndarray:
     """M_i c_i - W_i V_i + D_i(V_i) V_i for one link (4.60)-(4.62). Shape (6,)."""
-    mom = mi @ twist
-    out = mi @ acc
+    mom = np.empty(6)
+    out = np.empty(6)
+    for r in range(6):  # explicit loops: numba's matmul calls BLAS, slow at 6 x 6
+        m_acc = 0.0
+        o_acc = 0.0
+        for c in range(6):
+            m_acc += mi[r, c] * twist[c]
+            o_acc += mi[r, c] * acc[c]
+        mom[r] = m_acc
+        out[r] = o_acc
     v0, v1, v2, w0, w1, w2 = twist[0], twist[1], twist[2], twist[3], twist[4], twist[5]
     p0, p1, p2, h0, h1, h2 = mom[0], mom[1], mom[2], mom[3], mom[4], mom[5]
     out[0] += w1 * p2 - w2 * p1
@@ -232,8 +240,12 @@ def kinematic_rates(x: np.ndarray, n: int) -> np.ndarray:
     quat = _unit_quat(x[3:7])
     zeta = x[7 + n :]
     out = np.empty(7 + n)
-    out[:3] = kin.quat_to_rot(quat) @ np.ascontiguousarray(zeta[:3])
-    out[3:7] = kin.quat_rate_matrix(quat) @ np.ascontiguousarray(zeta[3:6])
+    rot = kin.quat_to_rot(quat)
+    tq = kin.quat_rate_matrix(quat)
+    for r in range(3):
+        out[r] = rot[r, 0] * zeta[0] + rot[r, 1] * zeta[1] + rot[r, 2] * zeta[2]
+    for r in range(4):
+        out[3 + r] = tq[r, 0] * zeta[3] + tq[r, 1] * zeta[4] + tq[r, 2] * zeta[5]
     out[7:] = zeta[6:]
     return out
 

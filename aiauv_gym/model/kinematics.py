@@ -211,5 +211,11 @@ def relative_rotations(rots: np.ndarray) -> np.ndarray:
     out = np.empty((n + 1, 3, 3))
     out[0] = np.eye(3)
     for i in range(n):
-        out[i + 1] = np.ascontiguousarray(out[i]) @ np.ascontiguousarray(rots[i])
+        for r in range(3):
+            for c in range(3):
+                out[i + 1, r, c] = (
+                    out[i, r, 0] * rots[i, 0, c]
+                    + out[i, r, 1] * rots[i, 1, c]
+                    + out[i, r, 2] * rots[i, 2, c]
+                )
     return out

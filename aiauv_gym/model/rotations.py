@@ -81,6 +81,17 @@ def rot_to_quat(r: np.ndarray) -> np.ndarray:
     return q
 
 
+@njit(**_JIT)
+def attitude_error_quaternion(q_d: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+    """q~ = q_d (x) q_e* of a desired quaternion and a rotation matrix, with eta~ >= 0.
+
+    Its vector part is the attitude error of thesis (5.40)-(5.42); the sign makes it
+    point toward the nearer of the two equivalent quaternions.
+    """
+    q_t = quat_multiply(q_d, quat_conjugate(rot_to_quat(rotation)))
+    return q_t if q_t[0] >= 0 else -q_t
+
+
 def quat_from_axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
     """Quaternion of a rotation by ``angle`` [rad] about the unit ``axis``."""
     axis = np.asarray(axis, dtype=float)
@@ -89,6 +100,7 @@ def quat_from_axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
 
 
 __all__ = [
+    "attitude_error_quaternion",
     "cross3",
     "quat_conjugate",
     "quat_from_axis_angle",

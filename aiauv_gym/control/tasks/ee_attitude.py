@@ -29,14 +29,7 @@ from aiauv_gym._validation import as_vector
 from aiauv_gym.control.context import ControlContext
 from aiauv_gym.control.tasks.base import EqualityTask, TaskOutput
 from aiauv_gym.errors import NonFiniteError
-from aiauv_gym.model.rotations import (
-    cross3,
-    quat_conjugate,
-    quat_multiply,
-    quat_to_rot,
-    rot_to_quat,
-    skew,
-)
+from aiauv_gym.model.rotations import attitude_error_quaternion, cross3, quat_to_rot, skew
 
 
 class EndEffectorAttitudeTask(EqualityTask):
@@ -85,7 +78,7 @@ class EndEffectorAttitudeTask(EqualityTask):
 
     def error_quaternion(self, ctx: ControlContext) -> np.ndarray:
         """q~ = q_d (x) q_e*, sign chosen with eta~ >= 0."""
-        return _error_quaternion(self.q_d, ctx.ee_rotation)
+        return attitude_error_quaternion(self.q_d, ctx.ee_rotation)
 
     def output(self, ctx: ControlContext) -> TaskOutput:
         """Error, derivative and second-derivative structure."""
@@ -102,15 +95,9 @@ class EndEffectorAttitudeTask(EqualityTask):
 
 
 @njit(cache=True, nogil=True)
-def _error_quaternion(q_d: np.ndarray, r_e: np.ndarray) -> np.ndarray:
-    q_t = quat_multiply(q_d, quat_conjugate(rot_to_quat(r_e)))
-    return q_t if q_t[0] >= 0 else -q_t
-
-
-@njit(cache=True, nogil=True)
 def _attitude_terms(q_d, r_e, twist, jac_e, bias_e, w_d, dw_d):
     """(y, y_dot, J_y, d) of the attitude error; see the module docstring."""
-    q_t = _error_quaternion(q_d, r_e)
+    q_t = attitude_error_quaternion(q_d, r_e)
     eta, eps = q_t[0], q_t[1:].copy()
     w_e = r_e @ np.ascontiguousarray(twist[3:])
     s_eps = skew(eps)
