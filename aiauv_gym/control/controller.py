@@ -18,6 +18,7 @@ Ready-made configurations of the thesis (Section 5.4):
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -194,7 +195,8 @@ class CLFECBFController:
                 if isinstance(item, EqualityTask):
                     io = item.io_terms(ctx)
                     ios[item.name] = io
-                    errors[item.name] = float(np.linalg.norm(io.eta[: item.dim]))
+                    y = io.eta[: item.dim]
+                    errors[item.name] = math.sqrt(float(y @ y))
                     clf_rows.append(item.clf_row(ctx, io))
                 else:
                     out = item.output(ctx)

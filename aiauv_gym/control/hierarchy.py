@@ -235,7 +235,7 @@ def _weights(values: list, what: str, allow_none: bool) -> np.ndarray:
     """Return penalty weights as an array (nan for None); raise unless each is > 0."""
     arr = np.array([np.nan if v is None else float(v) for v in values], dtype=np.float64)
     bad = [v for v in values if not ((v is None and allow_none) or (v is not None and v > 0))]
-    if bad or np.any(np.isinf(arr)):
+    if bad or np.isinf(arr).any():
         raise ParameterError(f"{what} must be positive finite numbers, got {values}")
     return arr
 

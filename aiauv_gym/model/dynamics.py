@@ -294,3 +294,21 @@ def damping_matrix(
         diag = dlin[i] + dquad[i] * np.abs(twist[i])
         d += ji.T @ (diag[:, None] * ji)
     return d
+
+
+@njit(**_JIT)
+def control_terms(x: np.ndarray, pk: tuple):
+    """Everything :meth:`AIAUV.terms` returns, in one compiled pass.
+
+    Returns ``(M, bias, B, zeta_drift, zeta_input, jac, poses)`` with
+    ``[zeta_drift, zeta_input] = M^-1 [-bias, B]`` from one LU solve.
+    """
+    m, bias, jac, rots = generalized_terms(x, pk)
+    b = actuator_matrix(jac, pk[7], pk[8])
+    rhs = np.empty((b.shape[0], b.shape[1] + 1))
+    rhs[:, 0] = -bias
+    rhs[:, 1:] = b
+    sol = np.linalg.solve(m, rhs)
+    quat = _unit_quat(x[3:7])
+    poses = kin.link_poses(pk[0], rots, x[:3].copy(), quat)
+    return m, bias, b, sol[:, 0].copy(), sol[:, 1:].copy(), jac, poses

@@ -166,7 +166,8 @@ class AIAUV:
     def check_state(self, x: object) -> np.ndarray:
         """Validate a state: shape (13+2n,), finite, non-zero quaternion. Returns float64 copy."""
         arr = as_vector(x, self.n_state, "state x")
-        norm = float(np.linalg.norm(arr[3:7]))
+        q = arr[3:7]
+        norm = math.sqrt(float(q @ q))
         if norm < 1e-6:
             raise NonFiniteError(f"base quaternion x[3:7] is (near) zero: norm {norm:.3g}")
         return arr
@@ -282,13 +283,8 @@ class AIAUV:
 
     def terms(self, x: object) -> DynamicsTerms:
         """Mass matrix, bias, B and the control-affine split at state x in one pass."""
-        x = self.check_state(x)
-        m, bias, jac, rots = dyn.generalized_terms(x, self._pk)
-        b = dyn.actuator_matrix(jac, self._pk[7], self._pk[8])
-        sol = np.linalg.solve(m, np.column_stack([-bias, b]))
-        q = x[3:7] / np.linalg.norm(x[3:7])
-        poses = kin.link_poses(self._pk[0], rots, x[:3].copy(), q)
-        return DynamicsTerms(m, bias, b, sol[:, 0], sol[:, 1:], jac, poses)
+        m, bias, b, drift, gain, jac, poses = dyn.control_terms(self.check_state(x), self._pk)
+        return DynamicsTerms(m, bias, b, drift, gain, jac, poses)
 
     def control_affine(self, x: object) -> tuple[np.ndarray, np.ndarray]:
         """f(x) and g(x) of (4.50)-(4.52): x_dot = f(x) + g(x) u. Shapes (13+2n,), (13+2n, m)."""
