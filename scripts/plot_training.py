@@ -63,14 +63,15 @@ def main() -> None:
             f"{d['length'].mean():.1f} |"
         )
         per_step = d["return"] / np.maximum(d["length"], 1)
-        axes[0].plot(*_smooth(d["timestep"], per_step), label=run.name)
-        axes[1].plot(d["timestep"], np.cumsum(d["cost"]), label=run.name)
-        axes[2].plot(*_smooth(d["timestep"], d["length"]), label=run.name)
+        steps_k = d["timestep"] / 1e3
+        axes[0].plot(*_smooth(steps_k, per_step), label=run.name)
+        axes[1].plot(steps_k, np.cumsum(d["cost"]), label=run.name)
+        axes[2].plot(*_smooth(steps_k, d["length"]), label=run.name)
     axes[0].set_ylabel("return per step (binned mean)")
     axes[1].set_ylabel("cumulative violating steps")
     axes[2].set_ylabel("episode length [steps] (binned mean)")
     for ax in axes:
-        ax.set_xlabel("environment steps")
+        ax.set_xlabel("environment steps [thousands]")
         ax.legend()
     fig.tight_layout()
     args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -43,8 +43,19 @@ def plot_path_3d(log: ScenarioLog, cfg: ScenarioConfig, path: Path) -> Path:
     ax.set_zlabel("Up [m]")
     ax.set_title(f"Paths ({log.controller})")
     ax.legend(loc="upper left")
-    ax.set_box_aspect((1, 1, 0.6))
+    _equal_axes(ax, np.vstack([log.ee_position, log.x[:, :3], sps]))
     return _save(fig, path)
+
+
+def _equal_axes(ax, points: np.ndarray) -> None:
+    """Same scale on all three axes (a sphere looks like one); z at least 1/4 of x-y."""
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    span = np.maximum(hi - lo, 1e-3) * 1.1
+    span[2] = max(span[2], 0.25 * max(span[0], span[1]))
+    mid = 0.5 * (lo + hi)
+    for setter, c, w in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), mid, span, strict=True):
+        setter(c - w / 2, c + w / 2)
+    ax.set_box_aspect(tuple(span))
 
 
 def plot_overview(log: ScenarioLog, cfg: ScenarioConfig, path: Path) -> Path:
