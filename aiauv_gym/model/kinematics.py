@@ -195,13 +195,16 @@ def link_poses(
     for i in range(n):
         for r in range(3):
             poses[i + 1, r, 3] = poses[i, r, 3] + lengths[i] * poses[i, r, 0]
-            for c in range(3):
-                poses[i + 1, r, c] = (
-                    poses[i, r, 0] * rots[i, 0, c]
-                    + poses[i, r, 1] * rots[i, 1, c]
-                    + poses[i, r, 2] * rots[i, 2, c]
-                )
+        _matmul3(poses[i], rots[i], poses[i + 1])
     return poses
+
+
+@njit(**_JIT)
+def _matmul3(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
+    """out[:3, :3] = a[:3, :3] @ b[:3, :3] without numba's BLAS call (slow at 3 x 3)."""
+    for r in range(3):
+        for c in range(3):
+            out[r, c] = a[r, 0] * b[0, c] + a[r, 1] * b[1, c] + a[r, 2] * b[2, c]
 
 
 @njit(**_JIT)
@@ -211,11 +214,5 @@ def relative_rotations(rots: np.ndarray) -> np.ndarray:
     out = np.empty((n + 1, 3, 3))
     out[0] = np.eye(3)
     for i in range(n):
-        for r in range(3):
-            for c in range(3):
-                out[i + 1, r, c] = (
-                    out[i, r, 0] * rots[i, 0, c]
-                    + out[i, r, 1] * rots[i, 1, c]
-                    + out[i, r, 2] * rots[i, 2, c]
-                )
+        _matmul3(out[i], rots[i], out[i + 1])
     return out
