@@ -157,3 +157,12 @@ def test_task_and_barrier_terms_match_simulation(params):
             np.testing.assert_allclose(
                 pred, hddot_fd, atol=2e-3 * (1 + np.abs(pred).max()), err_msg=barrier.names[0]
             )
+
+
+def test_actuation_barrier_values_shortcut_equals_its_full_output():
+    model = AIAUV()
+    barrier = ActuationIndexBarrier(model)
+    rng = np.random.default_rng(11)
+    for _ in range(5):
+        ctx = build_context(model, _random_state(model, rng))
+        np.testing.assert_allclose(barrier.values(ctx), barrier.output(ctx).h, atol=1e-12)

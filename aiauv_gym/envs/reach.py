@@ -2,9 +2,16 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from aiauv_gym.envs.base import AIAUVBaseEnv, EpisodeSpec, TargetPose, _check_weight
+
+
+def _norm(v: np.ndarray) -> float:
+    """Euclidean norm of a short vector (np.linalg.norm costs microseconds per call)."""
+    return math.sqrt(float(v @ v))
 
 
 class AIAUVReachEnv(AIAUVBaseEnv):
@@ -168,13 +175,13 @@ class AIAUVReachEnv(AIAUVBaseEnv):
 
     def _success(self) -> bool:
         return bool(
-            np.linalg.norm(self._pos_err) < self.success_tolerance
-            and np.linalg.norm(self._att_err) < self.attitude_tolerance
+            _norm(self._pos_err) < self.success_tolerance
+            and _norm(self._att_err) < self.attitude_tolerance
         )
 
     def _reward_terms(self, u: np.ndarray, du: np.ndarray) -> dict[str, float]:
-        err = float(np.linalg.norm(self._pos_err))
-        att = float(np.linalg.norm(self._att_err))
+        err = float(_norm(self._pos_err))
+        att = float(_norm(self._att_err))
         rate_scale = min(self.du_max, 2.0 * self.input_limit)
         return {
             "alive": self.w_alive * float(self._healthy),

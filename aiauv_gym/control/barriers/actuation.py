@@ -43,6 +43,11 @@ class ActuationIndexBarrier(Barrier):
         self.sigma_min = float(sigma_min)
         self._pk = model._pk
 
+    def values(self, ctx: ControlContext) -> np.ndarray:
+        """H = det(B B^T) - sigma_min from the context's B alone (no derivatives)."""
+        b = ctx.terms.B
+        return np.array([np.linalg.det(b @ b.T) - self.sigma_min])
+
     def output(self, ctx: ControlContext) -> BarrierOutput:
         """Values and derivative structure."""
         sigma, grad, hess = actuation_index_kernel(self._pk, ctx.theta)
