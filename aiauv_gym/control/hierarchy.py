@@ -223,11 +223,16 @@ def _stack(rows: Sequence, m: int, what: str) -> tuple[np.ndarray, np.ndarray]:
     """Stack the ``a`` and ``b`` of ``rows`` into a (r, m) matrix and a (r,) vector."""
     if not rows:
         return np.zeros((0, m)), np.zeros(0)
-    vectors = [np.asarray(row.a, dtype=np.float64) for row in rows]
-    for i, vec in enumerate(vectors):
-        if vec.shape != (m,):
-            raise InputShapeError(f"{what} row {i}: a must have shape ({m},), got {vec.shape}")
-    a = as_array(np.array(vectors), (len(rows), m), f"{what} rows a")
+    try:  # fast path: one conversion; the per-row loop below only builds the message
+        a = np.array([row.a for row in rows], dtype=np.float64)
+    except ValueError:
+        a = None
+    if a is None or a.shape != (len(rows), m):
+        for i, row in enumerate(rows):
+            shape = np.shape(row.a)
+            if shape != (m,):
+                raise InputShapeError(f"{what} row {i}: a must have shape ({m},), got {shape}")
+    a = as_array(a, (len(rows), m), f"{what} rows a")
     return a, as_vector([row.b for row in rows], len(rows), f"{what} rows b")
 
 

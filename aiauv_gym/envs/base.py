@@ -79,7 +79,10 @@ class AIAUVBaseEnv(gym.Env):
     Args:
         render_mode: ``None``, ``"rgb_array"`` or ``"human"``.
         dt: Control period [s].
-        max_substep: Largest integration substep of the model [s].
+        max_substep: Largest integration substep of the model [s]. The default 0.025
+            (four RK4 substeps per 0.1-s step) matches a 0.005-s reference to about 1e-5 m
+            over 300 filtered steps, as 0.02 does (``docs/benchmarks.md``); 0.05 diverges
+            under full-scale random inputs.
         rate_limit: Input rate bound [N/s] (and [N m/s]); ``inf`` for none.
         sigma_min: Smallest allowed actuation index det(B B^T).
         obstacle_margin: Clearance added to the obstacle radius [m].
@@ -97,7 +100,7 @@ class AIAUVBaseEnv(gym.Env):
         self,
         render_mode: str | None = None,
         dt: float = 0.1,
-        max_substep: float = 0.02,
+        max_substep: float = 0.025,
         rate_limit: float = 50.0,
         sigma_min: float = 0.1,
         obstacle_margin: float = 0.02,
@@ -251,19 +254,20 @@ class AIAUVBaseEnv(gym.Env):
             raise ConfigurationError(
                 f"unknown reset options {sorted(unknown)}; use target, obstacles, state"
             )
-        spec = self._sample_valid_episode(options)
-        self._set_episode(spec)
+        spec, ctx, barriers = self._sample_valid_episode(options)
+        self._set_episode(spec, ctx, barriers)
         self._on_reset()
         if self.render_mode == "human":
             self.render()
         return self._observation(), self._info_reset()
 
-    def _sample_valid_episode(self, options: dict[str, Any]) -> EpisodeSpec:
+    def _sample_valid_episode(self, options: dict[str, Any]):
+        """A start (spec, its context, its barriers) with every barrier > reset_margin."""
         for _ in range(200):
             spec = self._apply_options(self._sample_episode(), options)
-            values = self._values_at(spec)
+            ctx, barriers, values = self._values_at(spec)
             if np.min(values) > self.reset_margin:
-                return spec
+                return spec, ctx, barriers
             if "state" in options:
                 break
         names = [n for b in self._make_barriers(spec.obstacles) for n in b.names]
@@ -312,23 +316,26 @@ class AIAUVBaseEnv(gym.Env):
         ]
         return spheres + self._static_barriers
 
-    def _values_at(self, spec: EpisodeSpec) -> np.ndarray:
+    def _values_at(self, spec: EpisodeSpec):
+        """(context, barriers, barrier values) at the spec's start state."""
         ctx = build_context(self.model, spec.state, 0.0)
-        return np.concatenate([b.values(ctx) for b in self._make_barriers(spec.obstacles)])
+        barriers = self._make_barriers(spec.obstacles)
+        return ctx, barriers, np.concatenate([b.values(ctx) for b in barriers])
 
-    def _set_episode(self, spec: EpisodeSpec) -> None:
+    def _set_episode(self, spec: EpisodeSpec, ctx=None, barriers=None) -> None:
+        """Install an episode; ``ctx`` and ``barriers`` of its start state if known."""
         self._x = spec.state.copy()
         self._target = spec.target
         self._obstacles = [(np.asarray(c, dtype=float).copy(), float(r)) for c, r in spec.obstacles]
-        self._barriers = self._make_barriers(self._obstacles)
+        self._barriers = self._make_barriers(self._obstacles) if barriers is None else barriers
         self._u_prev = np.zeros(self.n_inputs)
         self._healthy = True
         self._t = 0.0
         self._start_position = self._x[:3].copy()
-        self._update_context()
+        self._update_context(ctx)
 
-    def _update_context(self) -> None:
-        self._ctx = build_context(self.model, self._x, self._t)
+    def _update_context(self, ctx: ControlContext | None = None) -> None:
+        self._ctx = build_context(self.model, self._x, self._t) if ctx is None else ctx
         self._h = np.concatenate([b.values(self._ctx) for b in self._barriers])
         self._pos_err = self._ctx.ee_position - self._target.position
         self._att_err = attitude_error(self._target.quaternion, self._ctx.ee_rotation)
@@ -460,12 +467,13 @@ class AIAUVBaseEnv(gym.Env):
         return dict(zip(self.barrier_names, map(float, self._h), strict=True))
 
     def _info_reset(self) -> dict[str, Any]:
+        h_min = float(self._h.min())
         return {
-            "cost": float(np.min(self._h) < 0.0),
+            "cost": float(h_min < 0.0),
             "barriers": self._barrier_dict(),
-            "min_barrier": float(np.min(self._h)),
-            "ee_position_error": float(np.linalg.norm(self._pos_err)),
-            "ee_attitude_error": float(np.linalg.norm(self._att_err)),
+            "min_barrier": h_min,
+            "ee_position_error": math.sqrt(float(self._pos_err @ self._pos_err)),
+            "ee_attitude_error": math.sqrt(float(self._att_err @ self._att_err)),
             "is_success": self._success(),
         }
 

@@ -78,6 +78,7 @@ Example:
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import gymnasium as gym
@@ -191,7 +192,7 @@ class SafetyFilter(gym.Wrapper):
         proposed = np.array(action, dtype=np.float64, copy=True)
         if proposed.shape != (self.m,):
             raise InputShapeError(f"action must have shape ({self.m},), got {proposed.shape}")
-        if not np.all(np.isfinite(proposed)):
+        if not np.isfinite(proposed).all():
             raise NonFiniteError(f"SafetyFilter got a NaN or infinite action: {proposed}")
         base = self.env.unwrapped
         u_cmd, u_rl = base.scale_action(proposed)
@@ -199,7 +200,8 @@ class SafetyFilter(gym.Wrapper):
         u_safe = result.u
         applied = u_safe / base.input_limit
         obs, reward, terminated, truncated, info = self.env.step(applied)
-        gap = float(np.linalg.norm(u_safe - u_rl))
+        diff = u_safe - u_rl
+        gap = math.sqrt(float(diff @ diff))
         safety = {
             "proposed_action": proposed,
             "proposed_input": u_cmd,

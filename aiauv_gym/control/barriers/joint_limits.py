@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from functools import cached_property
+
 import numpy as np
 
 from aiauv_gym._validation import as_array
@@ -41,11 +43,23 @@ class JointLimitBarriers(Barrier):
 
     def output(self, ctx: ControlContext) -> BarrierOutput:
         """Values and derivative structure."""
-        n = self.n_joints
         theta, rate = ctx.theta, ctx.zeta[6:]
         h = np.concatenate([theta - self.limits[:, 0], self.limits[:, 1] - theta])
-        jac = np.zeros((2 * n, ctx.n_dof))
+        return BarrierOutput(h, np.concatenate([rate, -rate]), self._jacobian, self._zeros)
+
+    @cached_property
+    def _jacobian(self) -> np.ndarray:
+        """The constant J_h = (+-e_{6+i}) rows, read-only. Shape (2n, 6+n)."""
+        n = self.n_joints
+        jac = np.zeros((2 * n, 6 + n))
         idx = np.arange(n)
         jac[idx, 6 + idx] = 1.0
         jac[n + idx, 6 + idx] = -1.0
-        return BarrierOutput(h, np.concatenate([rate, -rate]), jac, np.zeros(2 * n))
+        jac.setflags(write=False)
+        return jac
+
+    @cached_property
+    def _zeros(self) -> np.ndarray:
+        out = np.zeros(2 * self.n_joints)
+        out.setflags(write=False)
+        return out

@@ -141,17 +141,26 @@ class RateAwareECBF:
         u_prev = np.asarray(u_prev, dtype=np.float64)
         outs = [b.output(ctx) for b in barriers] if outputs is None else list(outputs)
         ctx_eps = self.flow_context(ctx, u_prev)
+        outs_eps = [b.output(ctx_eps) for b in barriers]
+        # Stack every scalar barrier so the algebra below runs once, vectorised.
+        jac = np.vstack([o.jacobian for o in outs])
+        a, lf2 = ctx.input_output(jac, np.concatenate([o.drift for o in outs]))
+        psi = lf2 + a @ u_prev
+        zeta_dot_eps = ctx_eps.terms.zeta_drift + ctx_eps.terms.zeta_input @ u_prev
+        jac_eps = np.vstack([o.jacobian for o in outs_eps])
+        psi_eps = jac_eps @ zeta_dot_eps + np.concatenate([o.drift for o in outs_eps])
+        phi = (psi_eps - psi) / self.eps
+        h = np.concatenate([o.h - b.tightening for b, o in zip(barriers, outs, strict=True)])
+        h_dot = np.concatenate([o.h_dot for o in outs])
+        b_all = a @ u_prev + self.required_psi(h, h_dot, psi, phi) - psi
         rows: list[BarrierRow] = []
-        for barrier, out in zip(barriers, outs, strict=True):
-            a, psi = self.psi(out, ctx, u_prev)
-            _, psi_eps = self.psi(barrier.output(ctx_eps), ctx_eps, u_prev)
-            phi = (psi_eps - psi) / self.eps
-            b = a @ u_prev + self.required_psi(out.h - barrier.tightening, out.h_dot, psi, phi)
-            b -= psi
+        k = 0
+        for barrier in barriers:
             rows.extend(
-                BarrierRow(a[i], float(b[i]), barrier.slack_weight, barrier.names[i])
+                BarrierRow(a[k + i], float(b_all[k + i]), barrier.slack_weight, barrier.names[i])
                 for i in range(barrier.size)
             )
+            k += barrier.size
         return rows
 
     def required_psi(
@@ -175,11 +184,3 @@ class RateAwareECBF:
         coef = 1.0 + c1 * t + c0 * t**2 / 2.0
         one_step = (np.exp(-p3 * t) * chain - rest) / coef
         return np.maximum(after_switch, one_step)
-
-    @staticmethod
-    def psi(
-        out: BarrierOutput, ctx: ControlContext, u: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        r"""``(a, psi)``: :math:`a = J_h M^{-1} B` (shape (k, m)) and h_ddot under ``u``."""
-        a, lf2 = ctx.input_output(out.jacobian, out.drift)
-        return a, lf2 + a @ u
