@@ -129,10 +129,6 @@ class EqualityTask(ABC):
             a, rhs = a * scale, rhs * scale
         return CLFRow(a, rhs, self.weight, self.name)
 
-    def error_norm(self, ctx: ControlContext) -> float:
-        """||y|| at the context's state."""
-        return float(np.linalg.norm(self.output(ctx).y))
-
 
 class PositionTask(EqualityTask):
     """A 3-D position task of relative degree 2 with a translational reference.
