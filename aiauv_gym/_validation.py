@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from aiauv_gym.errors import InputShapeError, NonFiniteError
@@ -17,7 +19,9 @@ def as_vector(value: object, size: int, name: str) -> np.ndarray:
     arr = np.asarray(value, dtype=np.float64)
     if arr.shape != (size,):
         raise InputShapeError(f"{name} must have shape ({size},), got {arr.shape}")
-    if not np.isfinite(arr).all():
+    # Fast path: a NaN or inf entry makes the dot product non-finite; only then (or on
+    # overflow of huge finite entries) is the exact elementwise check run.
+    if not math.isfinite(arr @ arr) and not np.isfinite(arr).all():
         raise NonFiniteError(f"{name} contains NaN or infinite entries: {arr}")
     return arr
 

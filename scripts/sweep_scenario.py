@@ -3,7 +3,7 @@
 Each row runs the full 400-s scenario with the packaged config plus the overrides
 shown, so the choices in ``aiauv_gym/configs/thesis_scenario.json`` can be checked:
 
-    python scripts/sweep_scenario.py            # 15 runs of ~15 s each
+    python scripts/sweep_scenario.py            # 19 runs of ~10 s each
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ THESIS = {
     "clf_normalization": "none",
     "rate_penalty": 0.0,
     "barrier_tightening": 0.0,
+    "preserve": "clf",
 }
 OURS = {"du_max": 0.1}
 VARIANTS: list[tuple[str, str, dict]] = [
@@ -36,7 +37,19 @@ VARIANTS: list[tuple[str, str, dict]] = [
     ),
     ("du_max 0.1, but literal CLF rows", "hierarchical", {**OURS, "clf_normalization": "none"}),
     ("du_max 0.1, but no rate penalty", "hierarchical", {**OURS, "rate_penalty": 0.0}),
+    *[
+        ("packaged config, but no rate penalty", ctrl, {"rate_penalty": 0.0})
+        for ctrl in ("hierarchical", "n_task")
+    ],
     ("du_max 0.1, but no barrier tightening", "hierarchical", {**OURS, "barrier_tightening": 0.0}),
+    *[
+        (
+            f"du_max {du}, but scalar carried CLF rows only",
+            "hierarchical",
+            {"du_max": du, "preserve": "clf"},
+        )
+        for du in (0.1, 0.25)
+    ],
 ]
 
 
@@ -59,7 +72,7 @@ def _row(label: str, controller: str, overrides: dict) -> str:
     return (
         f"| {label} | {controller} | {1e3 * max(reach):.1f} | {ok}/{len(reach)} | "
         f"{max(att):.4f} | {min(m['min_barrier'].values()):+.4f} | {fb} | "
-        f"{1e3 * m['ee_position_error_max_380_400']:.1f} | "
+        f"{1e3 * m['ee_position_error_max_380_400']:.2f} | "
         f"{m['base_position_error_max_380_400']:.2f} | {m['wall_time_s']:.1f} |"
     )
 

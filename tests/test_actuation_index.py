@@ -232,6 +232,25 @@ def test_thesis_initial_configuration():
     assert res.value == pytest.approx(0.2095, abs=1e-3)
 
 
+@pytest.mark.parametrize("name", list(MODELS))
+def test_directional_kernel_is_the_hessian_along_v(name):
+    """(sigma, grad, v^T H v) of the directional kernel against the full kernel, on both
+    paths: generic angles (analytic for the full-rank vehicles) and theta = 0, where the
+    default vehicle is singular and both kernels take the adjugate path."""
+    model = MODELS[name]
+    rng = np.random.default_rng(13)
+    thetas = [*_thetas(model, 11, count=4), np.zeros(model.n_joints)]
+    for theta in thetas:
+        sigma, grad, hess = act.actuation_index_kernel(model._pk, theta)
+        scale = max(np.abs(hess).max(), 1e-12)
+        for v in (rng.normal(size=model.n_joints), np.zeros(model.n_joints)):
+            s2, g2, q = act.actuation_index_directional_kernel(model._pk, theta, v)
+            assert s2 == pytest.approx(sigma, rel=1e-12, abs=1e-15)
+            np.testing.assert_allclose(g2, grad, rtol=0, atol=1e-12 * max(np.abs(grad).max(), 1))
+            # (floor: the FD noise of the singular path, ~1e-9 where sigma == 0 identically)
+            assert q == pytest.approx(v @ hess @ v, abs=(1e-6 * scale + 1e-8) * (1 + v @ v))
+
+
 def test_kernel_matches_wrapper():
     model = MODELS["eelume"]
     theta = _thetas(model, 10, count=1)[0]

@@ -89,9 +89,16 @@ def level_rows(level: list, ctx) -> tuple[list, list]:
     return clf, bars
 
 
+def level_task_rows(level: list, ctx) -> np.ndarray:
+    """The stacked input matrices A_i of a level's equality tasks at ``ctx``."""
+    return np.vstack([item.io_terms(ctx).A for item in level if isinstance(item, EqualityTask)])
+
+
 # --------------------------------------------------------------- strict priority
-def test_second_level_never_worsens_first_level_rows(eelume):
-    """L_gV_i u2 <= L_gV_i u1 for every level-1 CLF row, a_k u2 >= a_k u1 for its barriers.
+@pytest.mark.parametrize("preserve", ["clf", "outputs"])
+def test_second_level_never_worsens_first_level_rows(eelume, preserve):
+    """L_gV_i u2 <= L_gV_i u1 for every level-1 CLF row, a_k u2 >= a_k u1 for its barriers;
+    with ``preserve="outputs"`` also A_i u2 = A_i u1 for the level-1 tasks' outputs.
 
     Tolerance per row: 1e-6 (1 + |a u1|) for the solver, plus ||a||_1 times the final
     clip of the level-2 answer into the input box (the hierarchy clips u2, which the
@@ -101,12 +108,15 @@ def test_second_level_never_worsens_first_level_rows(eelume):
     tasks = thesis_tasks(eelume, [OBSTACLE])
     # A wide rate bound: with the default 0.1 per step level 1 uses up the box and
     # level 2 has nothing left to move.
-    ctrl = hierarchical_controller(eelume, tasks, du_max=20.0)
+    ctrl = hierarchical_controller(eelume, tasks, du_max=20.0, preserve=preserve)
+    output_gap = 0.0
     m = eelume.n_inputs
     nominal, changed, n_states = 0, 0, 60
     for _ in range(n_states):
         x = safe_random_state(eelume, rng)
         set_random_references(tasks, eelume, x, rng)
+        # A base set-point a metre off, so that level 2 has something to pursue.
+        tasks.base_position.set_reference(x[:3] + rng.normal(size=3))
         ctrl.reset()
         step = ctrl.compute(x)
         if step.qp.rung != 0:
@@ -128,9 +138,18 @@ def test_second_level_never_worsens_first_level_rows(eelume):
             tol = 1e-6 * (1 + abs(a_u1)) + np.abs(row.a).sum() * clip
             assert row.a @ u2 >= a_u1 - tol, row.name
             assert row.a @ u2 >= row.b - tol - 1e-6 * abs(row.b), row.name
+        A1 = level_task_rows(ctrl.levels[0], step.context)
+        gap = np.abs(A1 @ (u2 - u1)) / (1e-6 * (1 + np.abs(A1 @ u1)) + np.abs(A1).sum(1) * clip)
+        output_gap = max(output_gap, float(gap.max()))
+    if preserve == "outputs":
+        assert output_gap <= 1.0  # every level-1 output acceleration kept, to tolerance
+    else:
+        assert output_gap > 1e3  # the scalar CLF rows leave level 2 free to turn them
     assert nominal >= 0.9 * n_states
-    # Level 2 really moves the input (else the property above would be vacuous).
-    assert changed >= 0.5 * nominal
+    # Level 2 really moves the input (else the property above would be vacuous). With
+    # the outputs kept too it moves less often: 6 output rows and every level-1 barrier
+    # row carried at its level-1 value (3.64) leave it a pointed cone at most states.
+    assert changed >= (0.5 * nominal if preserve == "clf" else 5)
 
 
 # ------------------------------------------------------ closed loop, 3-link vehicle
@@ -308,7 +327,8 @@ def oracle_level(rows, carried_rows, objective, hqp: HierarchicalQP, u_above):
     if carried_rows is None:
         G, h = np.zeros((0, m)), np.zeros(0)
     else:
-        G = np.vstack([carried_rows.clf_a, -carried_rows.bar_a])
+        T = carried_rows.task_a  # A_i u = A_i u_above, as two rows within tau
+        G = np.vstack([carried_rows.clf_a, -carried_rows.bar_a, T, -T])
         g = G @ u_above
         h = g + hqp.carry_tol * (1.0 + np.abs(g))
     problem = hq._assemble(rows, ~np.isnan(rows.bar_k), objective, box, G, h)
@@ -327,7 +347,9 @@ def test_fast_path_matches_cvxpy_on_controller_qps(eelume, backend):
         set_random_references(tasks, eelume, x, rng)
         ctrl.reset()
         ctx = ctrl.compute(x).context
-        levels = [Level(*level_rows(level, ctx)) for level in ctrl.levels]
+        levels = [
+            Level(*level_rows(level, ctx), level_task_rows(level, ctx)) for level in ctrl.levels
+        ]
         ctrl.reset()  # the objective's rate penalty is anchored at u_prev = 0
         objective = ctrl.objective([t.io_terms(ctx) for t in ctrl.tasks])
         shapes = [hq.LevelShape.of(level) for level in levels]

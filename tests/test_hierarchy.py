@@ -69,8 +69,12 @@ def level_cost(level, obj, u):
     return cost
 
 
-def cvxpy_level(level, obj, lo, hi, carried, u_last):
-    """Independent cvxpy statement of (3.56) (no carried rows) or (3.68); returns u."""
+def cvxpy_level(level, obj, lo, hi, carried, u_last, carried_outputs=None):
+    """Independent cvxpy statement of (3.56) (no carried rows) or (3.68); returns u.
+
+    ``carried_outputs``: task input matrices T kept as T u = T u_last (within the
+    hierarchy's tolerance), the ``preserve="outputs"`` mode.
+    """
     u = cp.Variable(M)
     d, s = cp.Variable(len(level.clf_rows)), cp.Variable(len(level.barrier_rows))
     cost = cp.quad_form(u, cp.psd_wrap(obj.H)) + obj.c @ u
@@ -88,6 +92,9 @@ def cvxpy_level(level, obj, lo, hi, carried, u_last):
         g = float(r.a @ u_last)
         tol = 1e-7 * (1 + abs(g))
         cons.append(r.a @ u <= g + tol if isinstance(r, CLFRow) else r.a @ u >= g - tol)
+    if carried_outputs is not None:
+        g = carried_outputs @ u_last
+        cons.append(cp.abs(carried_outputs @ u - g) <= 1e-7 * (1 + np.abs(g)))
     cp.Problem(cp.Minimize(cost), cons).solve(solver="CLARABEL")
     return u.value
 
@@ -128,6 +135,40 @@ def test_second_level_matches_cvxpy_statement_of_3_68(backend):
         u_ref = cvxpy_level(levels[1], obj, lo, hi, carried, u1)
         ours, ref = level_cost(levels[1], obj, res.u), level_cost(levels[1], obj, u_ref)
         assert abs(ours - ref) <= 1e-5 * (1 + abs(ref))
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_preserved_outputs_are_kept_and_match_cvxpy(backend):
+    """Level 1 with task rows T (6 outputs): level 2 keeps T u2 = T u1 and is optimal.
+
+    Level 1 keeps 3 of its barrier rows: with all 18 carried at their level-1 values
+    (3.64) and T fixed, level 2 is left a pointed cone and cannot move at all.
+    """
+    rng = np.random.default_rng(21)
+
+    def case():
+        levels, obj, u_prev = random_case(rng, n_soft=2)
+        top = levels[0]
+        levels[0] = Level(top.clf_rows, top.barrier_rows[:3], rng.normal(size=(6, M)))
+        return levels, obj, u_prev
+
+    hqp = HierarchicalQP(M, shapes_of(case()[0]), U_MAX, DU_MAX, backend=backend)
+    assert hqp.shapes[0].n_task == 6
+    moved = 0
+    for _ in range(15):
+        levels, obj, u_prev = case()
+        res = hqp.solve(levels, obj, u_prev)
+        assert res.rung == 0, res.message
+        lo, hi = hqp.box(u_prev)
+        u1 = np.clip(res.levels[0].z[:M], lo, hi)
+        T = levels[0].task_rows
+        assert np.all(np.abs(T @ (res.u - u1)) <= 1e-6 * (1 + np.abs(T @ u1)))
+        carried = list(levels[0].clf_rows) + list(levels[0].barrier_rows)
+        u_ref = cvxpy_level(levels[1], obj, lo, hi, carried, u1, carried_outputs=T)
+        ours, ref = level_cost(levels[1], obj, res.u), level_cost(levels[1], obj, u_ref)
+        assert abs(ours - ref) <= 1e-5 * (1 + abs(ref))
+        moved += np.linalg.norm(res.u - u1) > 1e-4 * (1 + np.linalg.norm(u1))
+    assert moved >= 3  # level 2 acts in the null space of T, so the check is not vacuous
 
 
 @pytest.mark.parametrize("n_levels", [2, 3])

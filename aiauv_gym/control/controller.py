@@ -88,6 +88,17 @@ class CLFECBFController:
             in the redundant input directions, so without it the QP solution jumps
             between equivalent inputs from one step to the next (chattering at the
             rate bound). Zero by default (the thesis's objective).
+        preserve: What each level carries down to the levels below it. ``"clf"``
+            (default, thesis (3.63)-(3.64) literally): the scalar CLF rows
+            ``L_g V_i u <= L_g V_i u*`` and the barrier rows. ``"outputs"``: also the
+            full task input map, ``A_i u = A_i u*`` for every equality task of the
+            level (two rows per output, within the hierarchy's ``carry_tol``), so a
+            lower level cannot change a higher task's output derivative y^(r) at
+            all, only act in its null space. The scalar CLF row alone leaves the
+            lower level free to turn the higher task's error acceleration in the
+            directions orthogonal to dV/d(eta); in a sampled loop that leaks into
+            the higher task between samples (docs/controller.md, choice 6).
+            ``"outputs"`` implies every row that ``"clf"`` carries.
     """
 
     def __init__(
@@ -100,6 +111,7 @@ class CLFECBFController:
         regularization: float = 1e-8,
         raise_on_failure: bool = False,
         rate_penalty: float = 0.0,
+        preserve: str = "clf",
     ) -> None:
         if not levels or any(len(level) == 0 for level in levels):
             raise ConfigurationError("need at least one level and no empty level")
@@ -122,7 +134,10 @@ class CLFECBFController:
         self.du_max = float(du_max)
         self.regularization = float(regularization)
         self.rate_penalty = float(rate_penalty)
-        shapes = [self._shape(level) for level in self.levels]
+        if preserve not in PRESERVE_MODES:
+            raise ConfigurationError(f"preserve must be one of {PRESERVE_MODES}, got {preserve!r}")
+        self.preserve = preserve
+        shapes = [self._shape(level, preserve == "outputs") for level in self.levels]
         self.qp = HierarchicalQP(
             model.n_inputs,
             shapes,
@@ -134,12 +149,13 @@ class CLFECBFController:
         self.u_prev = np.zeros(model.n_inputs)
 
     @staticmethod
-    def _shape(level: list) -> LevelShape:
-        n_clf = sum(isinstance(i, EqualityTask) for i in level)
+    def _shape(level: list, outputs: bool) -> LevelShape:
+        tasks = [i for i in level if isinstance(i, EqualityTask)]
         bars = [b for b in level if isinstance(b, Barrier)]
         n_soft = sum(b.size for b in bars if b.slack_weight is not None)
         n_hard = sum(b.size for b in bars if b.slack_weight is None)
-        return LevelShape(n_clf, n_hard, n_soft)
+        n_task = sum(t.dim for t in tasks) if outputs else 0
+        return LevelShape(len(tasks), n_hard, n_soft, n_task)
 
     def reset(self, u0: np.ndarray | None = None) -> None:
         """Forget the previous input (the rate bound's anchor); zero by default."""
@@ -189,8 +205,9 @@ class CLFECBFController:
         ctx = build_context(self.model, x, t)
         ios, errors, outs = {}, {}, {}
         levels = []
+        outputs = self.preserve == "outputs"
         for level in self.levels:
-            clf_rows, bar_rows = [], []
+            clf_rows, bar_rows, task_rows = [], [], []
             for item in level:
                 if isinstance(item, EqualityTask):
                     io = item.io_terms(ctx)
@@ -198,11 +215,13 @@ class CLFECBFController:
                     y = io.eta[: item.dim]
                     errors[item.name] = math.sqrt(float(y @ y))
                     clf_rows.append(item.clf_row(ctx, io))
+                    if outputs:
+                        task_rows.append(io.A)
                 else:
                     out = item.output(ctx)
                     outs[id(item)] = out
                     bar_rows.extend(item.rows(ctx, out))
-            levels.append(Level(clf_rows, bar_rows))
+            levels.append(Level(clf_rows, bar_rows, np.vstack(task_rows) if outputs else None))
         result = self.qp.solve(levels, self.objective(list(ios.values())), self.u_prev)
         self.u_prev = result.u.copy()
         return ControlStep(result.u, result, errors, self._barrier_values(ctx, outs), ctx)
@@ -281,6 +300,8 @@ def thesis_tasks(
     )
 
 
+PRESERVE_MODES = ("clf", "outputs")
+
 #: Defaults of the ready-made controllers beyond the thesis's numbers (measured in
 #: ``docs/controller.md``): a small penalty on input changes against chattering.
 RECOMMENDED: dict[str, float] = {"rate_penalty": 1e-2}
@@ -291,10 +312,11 @@ def hierarchical_controller(
 ) -> CLFECBFController:
     """The thesis's two-level task-priority controller (5.81)-(5.82).
 
-    Keyword arguments go to :class:`CLFECBFController`; :data:`RECOMMENDED` fills
-    those not given.
+    Keyword arguments go to :class:`CLFECBFController`; :data:`RECOMMENDED` and
+    ``preserve="outputs"`` fill those not given (pass ``preserve="clf"`` for the
+    thesis's literal carried rows).
     """
-    kwargs = {**RECOMMENDED, **kwargs}
+    kwargs = {**RECOMMENDED, "preserve": "outputs", **kwargs}
     level1 = [*tasks.barriers, tasks.ee_position, tasks.ee_attitude]
     level2 = [tasks.base_position, tasks.joint_velocity]
     return CLFECBFController(model, [level1, level2], **kwargs)

@@ -20,7 +20,12 @@ row of the levels above, frozen at the previous solution :math:`u^*_{n-1}`,
     a_i^\top u \le a_i^\top u^*_{n-1} + \tau_i \ \text{(CLF rows, 3.63)}, \qquad
     a_k^\top u \ge a_k^\top u^*_{n-1} - \tau_k \ \text{(barrier rows, 3.64)},
 
-so a lower level never undoes what a higher level achieved. The tolerance
+so a lower level never undoes what a higher level achieved. A level may also carry
+its tasks' input matrices (``Level.task_rows`` :math:`T`, the stacked :math:`A_i` of
+:math:`y_i^{(r)} = b_i + A_i u`): they are carried as
+:math:`|T u - T u^*_{n-1}| \le \tau` row by row, so the lower levels cannot change
+the higher tasks' output derivatives at all (the controller's ``preserve="outputs"``;
+the scalar rows (3.63) alone only keep :math:`L_g V_i u`). The tolerance
 :math:`\tau = \tau_0 (1 + |a^\top u^*_{n-1}|)`, :math:`\tau_0 =` ``carry_tol``
 (default :math:`10^{-7}`), keeps :math:`u^*_{n-1}` strictly feasible for level n despite
 solver round-off. Each level's solution is clipped into the input box (a change of
@@ -143,10 +148,17 @@ class Objective(NamedTuple):
 
 
 class Level(NamedTuple):
-    """One priority level: its CLF rows and its barrier rows (any order of hard/soft)."""
+    r"""One priority level: its CLF rows and its barrier rows (any order of hard/soft).
+
+    ``task_rows`` (optional, shape (k, m)) stacks the input matrices :math:`A_i` of the
+    level's equality tasks, :math:`y_i^{(r)} = b_i + A_i u`. A hierarchy built with
+    ``preserve="outputs"`` carries them to the lower levels as
+    :math:`A_i u = A_i u^*` (see :class:`HierarchicalQP`); otherwise leave it ``None``.
+    """
 
     clf_rows: Sequence[CLFRow] = ()
     barrier_rows: Sequence[BarrierRow] = ()
+    task_rows: np.ndarray | None = None
 
 
 class LevelShape(NamedTuple):
@@ -155,12 +167,14 @@ class LevelShape(NamedTuple):
     n_clf: int
     n_hard: int
     n_soft: int = 0
+    n_task: int = 0
 
     @classmethod
     def of(cls, level: Level) -> LevelShape:
         """Return the shape of ``level``."""
         n_soft = sum(row.slack_weight is not None for row in level.barrier_rows)
-        return cls(len(level.clf_rows), len(level.barrier_rows) - n_soft, n_soft)
+        n_task = 0 if level.task_rows is None else len(level.task_rows)
+        return cls(len(level.clf_rows), len(level.barrier_rows) - n_soft, n_soft, n_task)
 
 
 class HierarchyResult(NamedTuple):
@@ -202,6 +216,7 @@ class _Rows(NamedTuple):
     bar_b: np.ndarray  # (nb,)
     bar_k: np.ndarray  # (nb,), nan for hard rows
     names: tuple[str, ...]  # nd CLF names, then nb barrier names
+    task_a: np.ndarray  # (nt, m) task input matrices (empty unless preserved)
 
 
 class _Box(NamedTuple):
@@ -253,7 +268,11 @@ def _level_rows(level: Level, m: int, index: int) -> _Rows:
     bar_k = _weights([r.slack_weight for r in level.barrier_rows], "slack weights", True)
     names = tuple(r.name or f"clf{i}" for i, r in enumerate(level.clf_rows))
     names += tuple(r.name or f"barrier{j}" for j, r in enumerate(level.barrier_rows))
-    return _Rows(clf_a, clf_b, clf_w, bar_a, bar_b, bar_k, names)
+    if level.task_rows is None:
+        task_a = np.zeros((0, m))
+    else:
+        task_a = as_array(level.task_rows, (len(level.task_rows), m), f"level {index} task_rows")
+    return _Rows(clf_a, clf_b, clf_w, bar_a, bar_b, bar_k, names, task_a)
 
 
 def _assemble(
@@ -360,7 +379,7 @@ class HierarchicalQP:
     def _size(self, k: int) -> tuple[int, int]:
         """Return (n_var, n_ineq) of level ``k``'s QP."""
         s = self.shapes[k]
-        carried = sum(p.n_clf + p.n_hard + p.n_soft for p in self.shapes[:k])
+        carried = sum(p.n_clf + p.n_hard + p.n_soft + 2 * p.n_task for p in self.shapes[:k])
         return self.m + s.n_clf + s.n_soft, s.n_clf + s.n_hard + s.n_soft + carried
 
     @property
@@ -370,8 +389,8 @@ class HierarchicalQP:
 
     def box(self, u_prev: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Return ``(lo, hi)`` of the joint input and rate box around ``u_prev``. Shapes (m,)."""
-        lo = np.clip(u_prev - self.du_max, -self.u_max, self.u_max)
-        return lo, np.clip(u_prev + self.du_max, -self.u_max, self.u_max)
+        lo = np.minimum(np.maximum(u_prev - self.du_max, -self.u_max), self.u_max)
+        return lo, np.minimum(np.maximum(u_prev + self.du_max, -self.u_max), self.u_max)
 
     def solve(
         self,
@@ -473,7 +492,7 @@ class _Run:
             self._maybe_raise(k, res, problem, soften)
             return None
         self.slacks[k] = _slacks(rows, soft, res.z, self.hqp.m)
-        return np.clip(res.z[: self.hqp.m], self.box.lo, self.box.hi)
+        return np.minimum(np.maximum(res.z[: self.hqp.m], self.box.lo), self.box.hi)
 
     def _carried_rhs(self, u_last: np.ndarray) -> np.ndarray:
         r"""Right-hand side :math:`G u^*_{n-1} + \tau` of the carried rows (3.63)-(3.64)."""
@@ -482,7 +501,8 @@ class _Run:
 
     def _carry(self, k: int) -> None:
         r"""Append level ``k``'s rows, in :math:`\le` form, to the carried matrix G."""
-        self.G = np.vstack([self.G, self.rows[k].clf_a, -self.rows[k].bar_a])
+        r = self.rows[k]
+        self.G = np.vstack([self.G, r.clf_a, -r.bar_a, r.task_a, -r.task_a])
 
     def _maybe_raise(self, k: int, res: QPResult, problem: QPProblem, soften: bool) -> None:
         """Raise QPError for a failed level when the hierarchy is set to."""

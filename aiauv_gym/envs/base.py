@@ -353,14 +353,16 @@ class AIAUVBaseEnv(gym.Env):
             raise InputShapeError(f"action must have shape ({self.n_inputs},), got {a.shape}")
         if not np.all(np.isfinite(a)):
             raise NonFiniteError(f"action contains NaN or infinite entries: {a}")
-        u_cmd = self.input_limit * np.clip(a, -1.0, 1.0)
-        return u_cmd, np.clip(u_cmd, *self.input_box())
+        # np.minimum/np.maximum: same result as np.clip, a few us cheaper per call
+        u_cmd = self.input_limit * np.minimum(np.maximum(a, -1.0), 1.0)
+        lo, hi = self.input_box()
+        return u_cmd, np.minimum(np.maximum(u_cmd, lo), hi)
 
     def input_box(self) -> tuple[np.ndarray, np.ndarray]:
         """``(lo, hi)`` of the input and rate box around :attr:`last_input` [N, N m]."""
         u_max, du = self.input_limit, self.du_max
-        lo = np.clip(self._u_prev - du, -u_max, u_max)
-        return lo, np.clip(self._u_prev + du, -u_max, u_max)
+        lo = np.minimum(np.maximum(self._u_prev - du, -u_max), u_max)
+        return lo, np.minimum(np.maximum(self._u_prev + du, -u_max), u_max)
 
     def step(self, action: np.ndarray):
         """Apply one control period of the scaled, rate-limited input."""
@@ -461,7 +463,8 @@ class AIAUVBaseEnv(gym.Env):
                 self._u_prev / self.input_limit,
             ]
         ).astype(np.float32)
-        return np.clip(obs, self.observation_space.low, self.observation_space.high)
+        space = self.observation_space
+        return np.minimum(np.maximum(obs, space.low), space.high)
 
     def _barrier_dict(self) -> dict[str, float]:
         return dict(zip(self.barrier_names, map(float, self._h), strict=True))

@@ -454,6 +454,91 @@ def actuation_index_kernel(pk: tuple, theta: np.ndarray):
     return _singular_index(pk, theta, bt, dbt)
 
 
+@njit(**_JIT)
+def _along(dbt: np.ndarray, ddbt: np.ndarray, v: np.ndarray):
+    """dBt[v] = sum_j v_j dBt_j and ddBt[v, v] = sum_jl v_j v_l ddBt_jl. Shapes (nd, p)."""
+    n, nd, p = dbt.shape
+    dbv = np.zeros((nd, p))
+    ddbv = np.zeros((nd, p))
+    for j in range(n):
+        vj = v[j]
+        for a in range(nd):
+            for b in range(p):
+                dbv[a, b] += vj * dbt[j, a, b]
+        for l in range(n):
+            vjl = vj * v[l]
+            for a in range(nd):
+                for b in range(p):
+                    ddbv[a, b] += vjl * ddbt[j, l, a, b]
+    return dbv, ddbv
+
+
+@njit(**_JIT)
+def _regular_directional(bt, dbt, ddbt, v, low, sigma):
+    """Gradient and v^T Hess v: the Hessian formula of :func:`_regular_index` along one v.
+
+    By linearity, v^T Hess v is that formula with dBt_j -> dBt[v], ddBt_jl ->
+    ddBt[v, v]; two p-column Cholesky solves instead of (n + 1) p, and no n x n loop.
+    """
+    n, nd, p = dbt.shape
+    dbv, ddbv = _along(dbt, ddbt, v)
+    rhs = np.empty((nd, 2 * p))
+    rhs[:, :p] = bt
+    rhs[:, p:] = dbv
+    sol = _chol_solve(low, rhs)
+    w = np.ascontiguousarray(sol[:, :p])
+    y = np.ascontiguousarray(sol[:, p:])
+    e = bt.T @ w
+    c = bt.T @ y
+    z = y @ e
+    grad = np.empty(n)
+    for j in range(n):
+        grad[j] = 2.0 * sigma * _inner(w, dbt[j])
+    t_v = 2.0 * _inner(w, dbv)
+    tr_second = 2.0 * (_inner(w, ddbv) + _inner(dbv, y))
+    tr_pair = 2.0 * (_tr_prod(c, c) + _inner(dbv, z))
+    return grad, sigma * (t_v * t_v - tr_pair + tr_second)
+
+
+@njit(**_JIT)
+def actuation_index_directional_kernel(pk: tuple, theta: np.ndarray, v: np.ndarray):
+    """sigma_b, its gradient (n,) and the second derivative along v, v^T Hess v.
+
+    What an ECBF row of sigma_b needs (v = theta_dot: the drift theta_dot^T H theta_dot)
+    at a fraction of :func:`actuation_index_kernel`'s cost. Same two paths: analytic
+    where G is well conditioned, else the adjugate gradient and a central difference
+    of it along v (step ``HESSIAN_FD_STEP`` along v / |v|). No validation: ``theta``
+    and ``v`` must be finite float64 arrays of shape (n,).
+
+    Returns:
+        ``(sigma, grad, vHv)``.
+    """
+    bt, dbt, ddbt = thruster_columns(pk, theta, True)
+    g = _gram(bt)
+    low, ok = _cholesky(g)
+    scale = 1.0
+    for i in range(g.shape[0]):
+        scale *= g[i, i]
+    sigma = 1.0
+    if ok:
+        for i in range(g.shape[0]):
+            sigma *= low[i, i] * low[i, i]
+    if ok and sigma > SINGULAR_RTOL * scale:
+        grad, q = _regular_directional(bt, dbt, ddbt, v, low, sigma)
+        return sigma, grad, q
+    sigma, grad = _adjugate_gradient(bt, dbt)
+    norm = np.sqrt(np.sum(v * v))
+    if norm == 0.0:
+        return sigma, grad, 0.0
+    u = v / norm
+    h = HESSIAN_FD_STEP
+    bp, dbp, _ = thruster_columns(pk, theta + h * u, False)
+    _, gp = _adjugate_gradient(bp, dbp)
+    bm, dbm, _ = thruster_columns(pk, theta - h * u, False)
+    _, gm = _adjugate_gradient(bm, dbm)
+    return sigma, grad, norm * norm * np.sum((gp - gm) * u) / (2.0 * h)
+
+
 # ------------------------------------------------------------------- public wrappers
 def actuator_matrix_derivatives(model: AIAUV, theta: object) -> ActuatorMatrixDerivatives:
     """B(theta) with its exact first and second joint-angle derivatives.

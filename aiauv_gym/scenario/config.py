@@ -14,7 +14,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from aiauv_gym.control.controller import ThesisGains
+from aiauv_gym.control.controller import PRESERVE_MODES, ThesisGains
 from aiauv_gym.errors import ConfigurationError
 from aiauv_gym.model import AIAUV
 from aiauv_gym.model.rotations import rot_to_quat
@@ -60,6 +60,7 @@ class ScenarioConfig:
     rate_penalty: float = 0.0
     barrier_tightening: float = 0.0
     clf_normalization: str = "sqrt"
+    preserve: str = "outputs"
     extra: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
@@ -81,6 +82,7 @@ class ScenarioConfig:
                 "rate_penalty",
                 "barrier_tightening",
                 "clf_normalization",
+                "preserve",
             }
         )
         if missing:
@@ -105,6 +107,10 @@ class ScenarioConfig:
                 raise ConfigurationError(
                     f"segment {s} needs exactly one of witness_theta, position"
                 )
+        if self.preserve not in PRESERVE_MODES:
+            raise ConfigurationError(
+                f"preserve must be one of {PRESERVE_MODES}, got {self.preserve!r}"
+            )
         if len(self.epsilon) != 4 or len(self.weights) != 4 or len(self.ecbf_gains) != 2:
             raise ConfigurationError("epsilon and weights need 4 entries, ecbf_gains 2")
 

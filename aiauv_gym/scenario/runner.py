@@ -77,16 +77,12 @@ class ScenarioLog:
 def make_controller(name: str, model: AIAUV, cfg: ScenarioConfig) -> CLFECBFController:
     """The named controller with the scenario's tasks, gains and bounds."""
     tasks = thesis_tasks(model, cfg.obstacle_list, cfg.gains)
-    build = {"hierarchical": hierarchical_controller, "n_task": n_task_controller}
-    if name not in build:
-        raise ConfigurationError(f"controller must be one of {CONTROLLERS}, got {name!r}")
-    return build[name](
-        model,
-        tasks,
-        u_max=cfg.u_max,
-        du_max=cfg.du_max,
-        rate_penalty=cfg.rate_penalty,
-    )
+    common = {"u_max": cfg.u_max, "du_max": cfg.du_max, "rate_penalty": cfg.rate_penalty}
+    if name == "hierarchical":
+        return hierarchical_controller(model, tasks, preserve=cfg.preserve, **common)
+    if name == "n_task":
+        return n_task_controller(model, tasks, **common)
+    raise ConfigurationError(f"controller must be one of {CONTROLLERS}, got {name!r}")
 
 
 def _aligned(q: np.ndarray, like: np.ndarray) -> np.ndarray:

@@ -3,7 +3,9 @@ r"""Actuator singularity avoidance, thesis (5.13)-(5.19), h_2.
 h = sigma_b(theta) - sigma_b,min with the actuation index sigma_b = det(B B^T).
 Its exact gradient and Hessian in theta come from
 :func:`aiauv_gym.model.actuation.actuation_index_kernel` (analytic derivatives of
-B(theta), no look-up table), so
+B(theta), no look-up table); the rows need the Hessian only along the joint rates,
+which :func:`~aiauv_gym.model.actuation.actuation_index_directional_kernel` gives
+directly (same formula, contracted first), so
 
 .. math:: \dot h = \nabla\sigma_b^T \dot\theta, \quad
     \ddot h = \nabla\sigma_b^T \ddot\theta + \dot\theta^T \nabla^2\sigma_b \dot\theta.
@@ -17,7 +19,7 @@ from aiauv_gym.control.barriers.base import Barrier, BarrierOutput
 from aiauv_gym.control.context import ControlContext
 from aiauv_gym.errors import ParameterError
 from aiauv_gym.model import AIAUV
-from aiauv_gym.model.actuation import actuation_index_kernel
+from aiauv_gym.model.actuation import actuation_index_directional_kernel
 
 
 class ActuationIndexBarrier(Barrier):
@@ -50,13 +52,15 @@ class ActuationIndexBarrier(Barrier):
 
     def output(self, ctx: ControlContext) -> BarrierOutput:
         """Values and derivative structure."""
-        sigma, grad, hess = actuation_index_kernel(self._pk, ctx.theta)
-        rate = ctx.zeta[6:]
+        rate = np.ascontiguousarray(ctx.zeta[6:])
+        # Only theta_dot^T Hess theta_dot enters the row: the directional kernel gives it
+        # without the full Hessian (same value, about 2x cheaper).
+        sigma, grad, curvature = actuation_index_directional_kernel(self._pk, ctx.theta, rate)
         jac = np.zeros((1, ctx.n_dof))
         jac[0, 6:] = grad
         return BarrierOutput(
             np.array([sigma - self.sigma_min]),
             np.array([grad @ rate]),
             jac,
-            np.array([rate @ hess @ rate]),
+            np.array([curvature]),
         )

@@ -52,6 +52,11 @@ class SphereObstacleBarrier(Barrier):
         """R + margin [m], the smallest allowed distance from the centre."""
         return self.radius + self.margin
 
+    def values(self, ctx: ControlContext) -> np.ndarray:
+        """H = ||p_e - c|| - (R + margin) alone (no derivatives)."""
+        diff = ctx.ee_position - self.center
+        return np.array([math.sqrt(float(diff @ diff)) - self.clearance])
+
     def output(self, ctx: ControlContext) -> BarrierOutput:
         """Values and derivative structure."""
         diff = ctx.ee_position - self.center
