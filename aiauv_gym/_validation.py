@@ -19,9 +19,9 @@ def as_vector(value: object, size: int, name: str) -> np.ndarray:
     arr = np.asarray(value, dtype=np.float64)
     if arr.shape != (size,):
         raise InputShapeError(f"{name} must have shape ({size},), got {arr.shape}")
-    # Fast path: a NaN or inf entry makes the dot product non-finite; only then (or on
-    # overflow of huge finite entries) is the exact elementwise check run.
-    if not math.isfinite(arr @ arr) and not np.isfinite(arr).all():
+    # Fast path: a NaN or inf entry makes the sum non-finite; only then (or when huge
+    # finite entries overflow it) is the exact elementwise check run.
+    if not math.isfinite(np.add.reduce(arr)) and not np.isfinite(arr).all():
         raise NonFiniteError(f"{name} contains NaN or infinite entries: {arr}")
     return arr
 

@@ -74,6 +74,7 @@ from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 
 from aiauv_gym._validation import as_array, as_vector
 from aiauv_gym.control.qp import DEFAULT_BACKEND, DenseQP, QPProblem, QPResult
@@ -253,6 +254,8 @@ def _stack(rows: Sequence, m: int, what: str) -> tuple[np.ndarray, np.ndarray]:
 
 def _weights(values: list, what: str, allow_none: bool) -> np.ndarray:
     """Return penalty weights as an array (nan for None); raise unless each is > 0."""
+    if allow_none and all(v is None for v in values):  # all hard rows: the common case
+        return np.full(len(values), np.nan)
     arr = np.array([np.nan if v is None else float(v) for v in values], dtype=np.float64)
     bad = [v for v in values if not ((v is None and allow_none) or (v is not None and v > 0))]
     if bad or np.isinf(arr).any():
@@ -284,28 +287,70 @@ def _assemble(
     :math:`-a u \;(- s) \le -b`; carried :math:`G u \le h`. ``soft`` marks the barrier
     rows that get a slack, whose weights are ``rows.bar_k[soft]``.
     """
-    m, nd, nb, nc = box.lo.size, rows.clf_b.size, rows.bar_b.size, h.size
-    ns = int(np.count_nonzero(soft))
-    n = m + nd + ns
-    P = np.zeros((n, n))
-    P[:m, :m] = obj.H + obj.H.T
-    slack = np.arange(m, n)
-    P[slack, slack] = 2.0 * np.concatenate([rows.clf_w, rows.bar_k[soft]])
-    q = np.zeros(n)
-    q[:m] = obj.c
-    A = np.zeros((nd + nb + nc, n))
-    A[:nd, :m], A[np.arange(nd), m + np.arange(nd)] = rows.clf_a, -1.0
-    A[nd : nd + nb, :m] = -rows.bar_a
-    A[nd + np.flatnonzero(soft), m + nd + np.arange(ns)] = -1.0
-    A[nd + nb :, :m] = G
-    b = np.concatenate([rows.clf_b, -rows.bar_b, h])
-    free = np.full(nd + ns, np.inf)
     # The QP sees the box shrunk by a hair (BOX_MARGIN, at most a quarter of its width)
     # so that a solver answer within its tolerance already lies inside the true box:
     # the clip afterwards is then a no-op and cannot disturb the carried rows.
-    pad = np.minimum(BOX_MARGIN, 0.25 * (box.hi - box.lo))
-    lo, hi = box.lo + pad, box.hi - pad
-    return QPProblem(P, q, A, b, np.concatenate([lo, -free]), np.concatenate([hi, free]))
+    return QPProblem(
+        *_assemble_kernel(
+            obj.H,
+            obj.c,
+            rows.clf_a,
+            rows.clf_b,
+            rows.clf_w,
+            rows.bar_a,
+            rows.bar_b,
+            rows.bar_k,
+            soft,
+            np.ascontiguousarray(G),
+            h,
+            box.lo,
+            box.hi,
+            BOX_MARGIN,
+        )
+    )
+
+
+@njit(cache=True, nogil=True)
+def _assemble_kernel(
+    H, c, clf_a, clf_b, clf_w, bar_a, bar_b, bar_k, soft, G, h, lo, hi, margin
+):  # pragma: no cover - compiled
+    """Arrays ``(P, q, A, b, lb, ub)`` of :func:`_assemble` in one compiled pass."""
+    m, nd, nb, nc = lo.shape[0], clf_b.shape[0], bar_b.shape[0], h.shape[0]
+    ns = 0
+    for j in range(nb):
+        ns += soft[j]
+    n = m + nd + ns
+    P = np.zeros((n, n))
+    for i in range(m):
+        for j in range(m):
+            P[i, j] = H[i, j] + H[j, i]
+    q = np.zeros(n)
+    q[:m] = c
+    A = np.zeros((nd + nb + nc, n))
+    b = np.empty(nd + nb + nc)
+    lb = np.full(n, -np.inf)
+    ub = np.full(n, np.inf)
+    for i in range(nd):
+        P[m + i, m + i] = 2.0 * clf_w[i]
+        A[i, :m] = clf_a[i]
+        A[i, m + i] = -1.0
+        b[i] = clf_b[i]
+    k = m + nd
+    for j in range(nb):
+        A[nd + j, :m] = -bar_a[j]
+        b[nd + j] = -bar_b[j]
+        if soft[j]:
+            P[k, k] = 2.0 * bar_k[j]
+            A[nd + j, k] = -1.0
+            k += 1
+    for i in range(nc):
+        A[nd + nb + i, :m] = G[i]
+        b[nd + nb + i] = h[i]
+    for i in range(m):
+        pad = min(margin, 0.25 * (hi[i] - lo[i]))
+        lb[i] = lo[i] + pad
+        ub[i] = hi[i] - pad
+    return P, q, A, b, lb, ub
 
 
 def _slacks(rows: _Rows, soft: np.ndarray, z: np.ndarray, m: int) -> dict[str, float]:
@@ -521,7 +566,8 @@ class _Run:
             self.notes.append(f"softened level 1 failed ({self.results[0].status})")
             held = np.clip(self.u_prev, self.box.u_min, self.box.u_max)
             return self._result(held, 3, STATUS_HELD, tuple(range(self.hqp.n_levels)), start)
-        self._carry(0)
+        if self.hqp.n_levels > 1:
+            self._carry(0)
         for k in range(1, self.hqp.n_levels):
             u_k = self._solve_level(k, u, soften=False)
             if u_k is None:
@@ -531,7 +577,8 @@ class _Run:
                 dropped = tuple(range(k, self.hqp.n_levels))
                 return self._result(u, max(rung, 1), _STATUS[max(rung, 1)], dropped, start)
             u = u_k
-            self._carry(k)
+            if k + 1 < self.hqp.n_levels:
+                self._carry(k)
         return self._result(u, rung, _STATUS[rung], (), start)
 
     def _result(

@@ -62,6 +62,7 @@ import cvxpy as cp
 import daqp
 import numpy as np
 import scipy.sparse as sp
+from numba import njit
 
 from aiauv_gym.errors import ConfigurationError, InputShapeError, NonFiniteError
 
@@ -140,16 +141,8 @@ class QPProblem(NamedTuple):
         accepted by: a carried hierarchy row :math:`a^\top u \le a^\top u^*` with
         :math:`|a^\top u^*| \sim 10^3` is met to the solver's relative accuracy.
         """
-        worst = 0.0
-        if self.n_ineq:
-            worst = max(0.0, float(((self.A @ z - self.b) / (1.0 + np.abs(self.b))).max()))
-        below, above = self.lb - z, z - self.ub  # -inf where a bound is infinite
-        out = np.maximum(below, above)
-        hit = out > 0.0
-        if hit.any():
-            bound = np.where(below > 0.0, self.lb, self.ub)[hit]
-            worst = max(worst, float((out[hit] / (1.0 + np.abs(bound))).max()))
-        return worst
+        z = np.ascontiguousarray(z, dtype=np.float64)
+        return _scaled_violation(self.A, self.b, self.lb, self.ub, z)
 
 
 class QPResult(NamedTuple):
@@ -240,6 +233,29 @@ def make_problem(
         bad = np.flatnonzero(lb_arr > ub_arr)
         raise ConfigurationError(f"lb must be <= ub; violated at indices {bad.tolist()}")
     return QPProblem(0.5 * (P_arr + P_arr.T), q_arr, A_arr, b_arr, lb_arr, ub_arr)
+
+
+@njit(cache=True, nogil=True)
+def _scaled_violation(A, b, lb, ub, z) -> float:  # pragma: no cover - compiled
+    """Kernel of :meth:`QPProblem.scaled_violation` (one pass, no temporaries)."""
+    worst = 0.0
+    for i in range(b.shape[0]):
+        r = -b[i]
+        for j in range(z.shape[0]):
+            r += A[i, j] * z[j]
+        r /= 1.0 + abs(b[i])
+        if r > worst:
+            worst = r
+    for j in range(z.shape[0]):
+        if z[j] < lb[j]:  # never true for lb = -inf
+            r = (lb[j] - z[j]) / (1.0 + abs(lb[j]))
+        elif z[j] > ub[j]:
+            r = (z[j] - ub[j]) / (1.0 + abs(ub[j]))
+        else:
+            continue
+        if r > worst:
+            worst = r
+    return worst
 
 
 def _accept(problem: QPProblem, z: np.ndarray | None, tol: float) -> bool:

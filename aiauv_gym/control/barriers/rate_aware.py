@@ -74,6 +74,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+from numba import njit
 
 from aiauv_gym.control.barriers.base import Barrier, BarrierOutput
 from aiauv_gym.control.context import ControlContext, build_context
@@ -145,14 +146,24 @@ class RateAwareECBF:
         # Stack every scalar barrier so the algebra below runs once, vectorised.
         jac = np.vstack([o.jacobian for o in outs])
         a, lf2 = ctx.input_output(jac, np.concatenate([o.drift for o in outs]))
-        psi = lf2 + a @ u_prev
         zeta_dot_eps = ctx_eps.terms.zeta_drift + ctx_eps.terms.zeta_input @ u_prev
         jac_eps = np.vstack([o.jacobian for o in outs_eps])
-        psi_eps = jac_eps @ zeta_dot_eps + np.concatenate([o.drift for o in outs_eps])
-        phi = (psi_eps - psi) / self.eps
+        drift_eps = np.concatenate([o.drift for o in outs_eps])
         h = np.concatenate([o.h - b.tightening for b, o in zip(barriers, outs, strict=True)])
         h_dot = np.concatenate([o.h_dot for o in outs])
-        b_all = a @ u_prev + self.required_psi(h, h_dot, psi, phi) - psi
+        b_all = _row_bounds(
+            a,
+            lf2,
+            u_prev,
+            jac_eps,
+            zeta_dot_eps,
+            drift_eps,
+            h,
+            h_dot,
+            self.eps,
+            self.dt,
+            *self.poles,
+        )
         rows: list[BarrierRow] = []
         k = 0
         for barrier in barriers:
@@ -174,13 +185,36 @@ class RateAwareECBF:
             psi: :math:`\ddot h` under the held input :math:`u_{k-1}`. Shape (k,).
             phi: :math:`h^{(3)}` along the flow under :math:`u_{k-1}`. Shape (k,).
         """
-        (p1, p2, p3), t = self.poles, self.dt
-        c1, c0 = p1 + p2, p1 * p2
-        chain = psi + c1 * h_dot + c0 * h
-        after_switch = -c1 * h_dot - c0 * h
-        h_next = h + t * h_dot + t**3 / 6.0 * phi  # minus the (t^2 / 2) psi+ term
-        hd_next = h_dot + t**2 / 2.0 * phi  # minus the t psi+ term
-        rest = t * phi + c1 * hd_next + c0 * h_next
-        coef = 1.0 + c1 * t + c0 * t**2 / 2.0
-        one_step = (np.exp(-p3 * t) * chain - rest) / coef
-        return np.maximum(after_switch, one_step)
+        args = (np.asarray(v, dtype=np.float64) for v in (h, h_dot, psi, phi))
+        return _required_psi(*args, self.dt, *self.poles)
+
+
+@njit(cache=True, nogil=True)
+def _required_psi(h, h_dot, psi, phi, t, p1, p2, p3):  # pragma: no cover - compiled
+    """Kernel of :meth:`RateAwareECBF.required_psi`."""
+    c1, c0 = p1 + p2, p1 * p2
+    coef = 1.0 + c1 * t + c0 * t**2 / 2.0
+    decay = np.exp(-p3 * t)
+    out = np.empty(h.shape[0])
+    for i in range(h.shape[0]):
+        chain = psi[i] + c1 * h_dot[i] + c0 * h[i]
+        after_switch = -c1 * h_dot[i] - c0 * h[i]
+        h_next = h[i] + t * h_dot[i] + t**3 / 6.0 * phi[i]  # minus the (t^2 / 2) psi+ term
+        hd_next = h_dot[i] + t**2 / 2.0 * phi[i]  # minus the t psi+ term
+        rest = t * phi[i] + c1 * hd_next + c0 * h_next
+        out[i] = max(after_switch, (decay * chain - rest) / coef)
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _row_bounds(
+    a, lf2, u_prev, jac_eps, zeta_dot_eps, drift_eps, h, h_dot, eps, t, p1, p2, p3
+):  # pragma: no cover - compiled
+    """Right-hand sides ``a u_prev + psi_req - psi`` of every row (see :meth:`rows`).
+
+    psi = L_f^2 h + a u_prev at x; psi_eps the same at x + eps x_dot; phi their
+    forward difference.
+    """
+    psi = lf2 + a @ u_prev
+    phi = (jac_eps @ zeta_dot_eps + drift_eps - psi) / eps
+    return a @ u_prev + _required_psi(h, h_dot, psi, phi, t, p1, p2, p3) - psi
