@@ -116,8 +116,10 @@ def naive_hierarchy(levels: list[Level], obj, lo, hi, tol: float) -> np.ndarray:
 
 
 def carried_rows(level: Level, u_above: np.ndarray, tol: float) -> tuple:
-    """(G, h) of the carried rows (3.63)-(3.64) of ``level`` at its solution."""
-    G = np.vstack([[r.a for r in level.clf_rows], [-r.a for r in level.barrier_rows]])
+    """(G, h) of the carried rows (3.63)-(3.64) of ``level`` at its solution, plus
+    ``|T u - T u*| <= tol`` for its task output rows T when the level has them."""
+    T = np.zeros((0, u_above.size)) if level.task_rows is None else level.task_rows
+    G = np.vstack([[r.a for r in level.clf_rows], [-r.a for r in level.barrier_rows], T, -T])
     g = G @ u_above
     return G, g + tol * (1.0 + np.abs(g))
 
@@ -133,7 +135,7 @@ def problems(hqp, levels, obj, u_prev, first_u):
         soft = ~np.isnan(r.bar_k)
         out.append(hq._assemble(r, soft, obj, box, G, h))
         if k == 0 and first_u is not None:
-            G = np.vstack([r.clf_a, -r.bar_a])
+            G = np.vstack([r.clf_a, -r.bar_a, r.task_a, -r.task_a])
             g = G @ first_u
             h = g + hqp.carry_tol * (1.0 + np.abs(g))
     return out
@@ -169,7 +171,7 @@ def qp_ways(hier, data) -> dict[str, list[float]]:
         set_references(hier, refs)
         hier.u_prev = u_prev.copy()
         ctx = hier.compute(x).context
-        levels = [Level(*rows_of(level, ctx)) for level in hier.levels]
+        levels = [Level(*rows_of(level, ctx, hier.preserve)) for level in hier.levels]
         hier.u_prev = u_prev.copy()
         obj = hier.objective([t.io_terms(ctx) for t in hier.tasks])
         lo, hi = hqp.box(u_prev)
@@ -197,9 +199,12 @@ def qp_ways(hier, data) -> dict[str, list[float]]:
     return times
 
 
-def rows_of(level: list, ctx) -> tuple[list, list]:
-    clf = [i.clf_row(ctx) for i in level if isinstance(i, EqualityTask)]
-    return clf, [r for i in level if isinstance(i, Barrier) for r in i.rows(ctx)]
+def rows_of(level: list, ctx, preserve: str) -> tuple[list, list, np.ndarray | None]:
+    """A level's CLF rows, barrier rows and (``preserve="outputs"``) task output rows."""
+    tasks = [i for i in level if isinstance(i, EqualityTask)]
+    bars = [r for i in level if isinstance(i, Barrier) for r in i.rows(ctx)]
+    task_rows = np.vstack([t.io_terms(ctx).A for t in tasks]) if preserve == "outputs" else None
+    return [t.clf_row(ctx) for t in tasks], bars, task_rows
 
 
 def split(ctrl, data) -> dict[str, list[float]]:
@@ -212,20 +217,22 @@ def split(ctrl, data) -> dict[str, list[float]]:
         t1 = time.perf_counter()
         ios, levels, t_task, t_bar, t_act = [], [], 0.0, 0.0, 0.0
         for level in ctrl.levels:
-            clf, bars = [], []
+            clf, bars, task_rows = [], [], []
             for item in level:
                 s = time.perf_counter()
                 if isinstance(item, EqualityTask):
                     io = item.io_terms(ctx)
                     ios.append(io)
                     clf.append(item.clf_row(ctx, io))
+                    task_rows.append(io.A)
                     t_task += time.perf_counter() - s
                 else:
                     bars.extend(item.rows(ctx))
                     dt = time.perf_counter() - s
                     t_bar += dt
                     t_act += dt if isinstance(item, ActuationIndexBarrier) else 0.0
-            levels.append(Level(clf, bars))
+            outputs = np.vstack(task_rows) if ctrl.preserve == "outputs" else None
+            levels.append(Level(clf, bars, outputs))
         ctrl.u_prev = u_prev.copy()
         s = time.perf_counter()
         ctrl.qp.solve(levels, ctrl.objective(ios), u_prev)
@@ -315,7 +322,7 @@ def main() -> None:
         "context": "context (model terms, EE kinematics)",
         "tasks": "4 equality tasks (A, b, CLF rows)",
         "barriers": "barriers (all rows)",
-        "actuation": "  of which actuation index (gradient + Hessian)",
+        "actuation": "  of which actuation index (gradient, Hessian along the joint rates)",
         "qp": "QPs (assembly + 2 solves)",
     }
     for k, label in labels.items():

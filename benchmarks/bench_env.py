@@ -1,10 +1,12 @@
 """Steps per second of the raw env, env + safety filter, env + reference controller.
 
-Run: ``python benchmarks/bench_env.py [--steps 2000]``. All three are timed in one run,
-same machine state, one process (one core): random actions for the raw env and the
+Run: ``python benchmarks/bench_env.py [--steps 2000] [--blocks 10]``. All three are
+timed in one run, one process (one core): random actions for the raw env and the
 filter (worst case: the filter's QP is active most of the time), the hierarchical
 CLF-ECBF controller for the reference. Episodes are reset every 200 steps so the
-vehicle stays in its valid domain.
+vehicle stays in its valid domain. The configurations are timed in interleaved blocks
+(raw, filter, reference, raw, ...) and the median block is reported, so that a slow
+phase of this shared machine hits all three alike.
 """
 
 from __future__ import annotations
@@ -24,28 +26,33 @@ register_envs()
 ENV = "aiauv_gym/AIAUVReach-v0"
 
 
-def timed(env, act, steps: int, seed: int = 0) -> float:
-    """Median steps/s over 5 blocks of ``steps // 5`` steps (policy time included)."""
-    rates = []
-    obs, _ = env.reset(seed=seed)
-    rng = np.random.default_rng(seed)
-    start, k = True, 0
-    for _ in range(5):
+class Runner:
+    """Steps one env with one policy, block by block (policy time included)."""
+
+    def __init__(self, env, act, seed: int = 0) -> None:
+        self.env, self.act = env, act
+        self.obs, _ = env.reset(seed=seed)
+        self.rng = np.random.default_rng(seed)
+        self.start, self.k = True, 0
+        self.rates: list[float] = []
+
+    def block(self, steps: int) -> None:
+        """Run ``steps`` steps and record their rate [steps/s]."""
         t0 = time.perf_counter()
-        for _ in range(steps // 5):
-            action = act(obs, rng, start)
-            obs, _, term, trunc, _ = env.step(action)
-            start, k = False, k + 1
-            if term or trunc or k % 200 == 0:
-                obs, _ = env.reset()
-                start = True
-        rates.append((steps // 5) / (time.perf_counter() - t0))
-    return float(np.median(rates))
+        for _ in range(steps):
+            action = self.act(self.obs, self.rng, self.start)
+            self.obs, _, term, trunc, _ = self.env.step(action)
+            self.start, self.k = False, self.k + 1
+            if term or trunc or self.k % 200 == 0:
+                self.obs, _ = self.env.reset()
+                self.start = True
+        self.rates.append(steps / (time.perf_counter() - t0))
 
 
 def main() -> None:
     p = argparse.ArgumentParser()
-    p.add_argument("--steps", type=int, default=2000)
+    p.add_argument("--steps", type=int, default=2000, help="steps per configuration")
+    p.add_argument("--blocks", type=int, default=10, help="interleaved blocks")
     args = p.parse_args()
 
     def random_action(obs, rng, start):
@@ -59,17 +66,24 @@ def main() -> None:
     def ref_action(obs, rng, start):
         return ref.predict(obs, episode_start=np.array([start]))[0]
 
-    for env, act in ((raw, random_action), (filtered, random_action), (ref_env, ref_action)):
-        timed(env, act, 50)  # warm-up (numba, solvers)
-    results = {
-        "raw env (random actions)": timed(raw, random_action, args.steps),
-        "env + SafetyFilter (random actions)": timed(filtered, random_action, args.steps),
-        "env + reference controller (hierarchical)": timed(ref_env, ref_action, args.steps),
+    runners = {
+        "raw env (random actions)": Runner(raw, random_action),
+        "env + SafetyFilter (random actions)": Runner(filtered, random_action),
+        "env + reference controller (hierarchical)": Runner(ref_env, ref_action),
     }
+    for r in runners.values():
+        r.block(50)  # warm-up (numba, solvers)
+        r.rates.clear()
+    per_block = max(args.steps // args.blocks, 1)
+    for _ in range(args.blocks):
+        for r in runners.values():
+            r.block(per_block)
+    results = {name: float(np.median(r.rates)) for name, r in runners.items()}
     targets = {"raw env (random actions)": 2000, "env + SafetyFilter (random actions)": 1000}
     print(
         f"machine: {platform.processor() or platform.machine()}, python "
-        f"{platform.python_version()}, {args.steps} steps each, median of 5 blocks\n"
+        f"{platform.python_version()}, {args.steps} steps each, median of {args.blocks} "
+        "interleaved blocks\n"
     )
     print("| configuration | steps/s | target | ratio to raw |")
     print("|---|---|---|---|")

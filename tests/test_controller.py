@@ -297,21 +297,20 @@ def test_full_thesis_scenario():
         log = run_scenario(cfg, name, progress=False)
         metrics[name] = m = compute_metrics(log, cfg)
         assert min(m["min_barrier"].values()) >= -BARRIER_TOL, (name, m["min_barrier"])
-    h = metrics["hierarchical"]
-    reach = h["segment_reachable"]
-    assert sum(reach) == 6 and len(reach) == 8
-    for seg, ok in enumerate(reach):
-        if ok:
-            assert h["ee_position_error_end_of_segment"][seg] < 0.01, seg
-            assert h["ee_attitude_error_end_of_segment"][seg] < 0.01, seg
-    # Strict priority: the base absorbs the unreachable set-point, the EE does not.
-    # The issue asks for < 1 mm; with the 0.05-s zero-order hold we measure 5.7 mm
-    # (docs/controller.md, "Known limitations"), so this asserts what holds: below
-    # 1 cm and over 20 times smaller than the N-task controller's compromise.
-    n = metrics["n_task"]
-    assert h["ee_position_error_max_380_400"] < 1e-2
+    h, n = metrics["hierarchical"], metrics["n_task"]
+    for name, m in metrics.items():
+        reach = m["segment_reachable"]
+        assert sum(reach) == 6 and len(reach) == 8
+        for seg, ok in enumerate(reach):
+            if ok:
+                assert m["ee_position_error_end_of_segment"][seg] < 0.01, (name, seg)
+                assert m["ee_attitude_error_end_of_segment"][seg] < 0.01, (name, seg)
+        assert sum(v for k, v in m["fallbacks"].items() if k != "0") == 0, name
+    # Strict priority: the base absorbs the unreachable set-point, the EE does not
+    # (< 1 mm); the N-task controller shows the compromise (well above 1 mm).
+    assert h["ee_position_error_max_380_400"] < 1e-3
     assert h["base_position_error_max_380_400"] > 0.1
-    assert n["ee_position_error_max_380_400"] > 20 * h["ee_position_error_max_380_400"]
+    assert n["ee_position_error_max_380_400"] > 1e-2
 
 
 # ----------------------------------------------------------- fast path vs cvxpy

@@ -163,7 +163,11 @@ class Level(NamedTuple):
 
 
 class LevelShape(NamedTuple):
-    """Row counts of a level, fixed when a :class:`HierarchicalQP` is built."""
+    """Row counts of a level, fixed when a :class:`HierarchicalQP` is built.
+
+    ``n_task`` counts the rows of :attr:`Level.task_rows` (0 when the level hands down
+    only its CLF and barrier rows); each is carried to the lower levels as two rows.
+    """
 
     n_clf: int
     n_hard: int

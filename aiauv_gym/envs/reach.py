@@ -183,10 +183,12 @@ class AIAUVReachEnv(AIAUVBaseEnv):
         err = float(_norm(self._pos_err))
         att = float(_norm(self._att_err))
         rate_scale = min(self.du_max, 2.0 * self.input_limit)
+        m = u.size
         return {
             "alive": self.w_alive * float(self._healthy),
             "tracking": -self.w_tracking * (err + self.attitude_weight * att),
-            "effort": -self.w_effort * float(np.mean((u / self.input_limit) ** 2)),
-            "rate": -self.w_rate * float(np.mean((du / rate_scale) ** 2)),
+            # mean of squares as a dot product (np.mean costs microseconds per call)
+            "effort": -self.w_effort * float(u @ u) / (m * self.input_limit**2),
+            "rate": -self.w_rate * float(du @ du) / (m * rate_scale**2),
             "success": self.w_success * float(self._success()),
         }

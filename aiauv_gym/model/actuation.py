@@ -539,6 +539,23 @@ def actuation_index_directional_kernel(pk: tuple, theta: np.ndarray, v: np.ndarr
     return sigma, grad, norm * norm * np.sum((gp - gm) * u) / (2.0 * h)
 
 
+@njit(**_JIT)
+def gram_determinant(b: np.ndarray) -> float:
+    """det(B B^T) of a full matrix B (rows <= columns), e.g. ``ctx.terms.B``.
+
+    Through a Cholesky factorisation of B B^T (prod of squared pivots); where that
+    fails (numerically singular) through LU, as ``np.linalg.det`` does.
+    """
+    g = b @ b.T
+    low, ok = _cholesky(g)
+    if not ok:
+        return np.linalg.det(g)
+    out = 1.0
+    for i in range(g.shape[0]):
+        out *= low[i, i] * low[i, i]
+    return out
+
+
 # ------------------------------------------------------------------- public wrappers
 def actuator_matrix_derivatives(model: AIAUV, theta: object) -> ActuatorMatrixDerivatives:
     """B(theta) with its exact first and second joint-angle derivatives.

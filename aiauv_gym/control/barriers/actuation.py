@@ -19,7 +19,7 @@ from aiauv_gym.control.barriers.base import Barrier, BarrierOutput
 from aiauv_gym.control.context import ControlContext
 from aiauv_gym.errors import ParameterError
 from aiauv_gym.model import AIAUV
-from aiauv_gym.model.actuation import actuation_index_directional_kernel
+from aiauv_gym.model.actuation import actuation_index_directional_kernel, gram_determinant
 
 
 class ActuationIndexBarrier(Barrier):
@@ -47,8 +47,7 @@ class ActuationIndexBarrier(Barrier):
 
     def values(self, ctx: ControlContext) -> np.ndarray:
         """H = det(B B^T) - sigma_min from the context's B alone (no derivatives)."""
-        b = ctx.terms.B
-        return np.array([np.linalg.det(b @ b.T) - self.sigma_min])
+        return np.array([gram_determinant(ctx.terms.B) - self.sigma_min])
 
     def output(self, ctx: ControlContext) -> BarrierOutput:
         """Values and derivative structure."""
