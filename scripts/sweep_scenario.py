@@ -3,7 +3,7 @@
 Each row runs the full 400-s scenario with the packaged config plus the overrides
 shown, so the choices in ``aiauv_gym/configs/thesis_scenario.json`` can be checked:
 
-    python scripts/sweep_scenario.py            # 19 runs of ~10 s each
+    python scripts/sweep_scenario.py            # 22 runs of ~10 s each
 """
 
 from __future__ import annotations
@@ -49,6 +49,10 @@ VARIANTS: list[tuple[str, str, dict]] = [
             {"du_max": du, "preserve": "clf"},
         )
         for du in (0.1, 0.25)
+    ],
+    *[
+        (f"output rows with output_tol {tol:g}", "hierarchical", {"output_tol": tol})
+        for tol in (0.0, 5e-4, 1e-3)
     ],
 ]
 

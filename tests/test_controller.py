@@ -139,7 +139,8 @@ def test_second_level_never_worsens_first_level_rows(eelume, preserve):
             assert row.a @ u2 >= a_u1 - tol, row.name
             assert row.a @ u2 >= row.b - tol - 1e-6 * abs(row.b), row.name
         A1 = level_task_rows(ctrl.levels[0], step.context)
-        gap = np.abs(A1 @ (u2 - u1)) / (1e-6 * (1 + np.abs(A1 @ u1)) + np.abs(A1).sum(1) * clip)
+        tol = 1e-6 * (1 + np.abs(A1 @ u1)) + np.abs(A1).sum(1) * clip + ctrl.qp.output_tol
+        gap = np.abs(A1 @ (u2 - u1)) / tol
         output_gap = max(output_gap, float(gap.max()))
     if preserve == "outputs":
         assert output_gap <= 1.0  # every level-1 output acceleration kept, to tolerance

@@ -99,6 +99,11 @@ class CLFECBFController:
             directions orthogonal to dV/d(eta); in a sampled loop that leaks into
             the higher task between samples (docs/controller.md, choice 6).
             ``"outputs"`` implies every row that ``"clf"`` carries.
+        output_tol: Absolute slack [units of y^(r): m/s^2, rad/s^2] added to the
+            carried output rows, ``|A_i u - A_i u*| <= tol + carry_tol``: a little room
+            for the lower levels, which the exact rows together with the barrier rows
+            carried at their values (3.64) leave almost none (the base then drifts
+            while it could be held). 0 by default; 1e-4 in ``hierarchical_controller``.
     """
 
     def __init__(
@@ -112,6 +117,7 @@ class CLFECBFController:
         raise_on_failure: bool = False,
         rate_penalty: float = 0.0,
         preserve: str = "clf",
+        output_tol: float = 0.0,
     ) -> None:
         if not levels or any(len(level) == 0 for level in levels):
             raise ConfigurationError("need at least one level and no empty level")
@@ -145,6 +151,7 @@ class CLFECBFController:
             self.du_max,
             backend=backend,
             raise_on_failure=raise_on_failure,
+            output_tol=output_tol,
         )
         self.u_prev = np.zeros(model.n_inputs)
 
@@ -313,10 +320,10 @@ def hierarchical_controller(
     """The thesis's two-level task-priority controller (5.81)-(5.82).
 
     Keyword arguments go to :class:`CLFECBFController`; :data:`RECOMMENDED` and
-    ``preserve="outputs"`` fill those not given (pass ``preserve="clf"`` for the
-    thesis's literal carried rows).
+    ``preserve="outputs"`` with ``output_tol=1e-4`` fill those not given (pass
+    ``preserve="clf"`` for the thesis's literal carried rows).
     """
-    kwargs = {**RECOMMENDED, "preserve": "outputs", **kwargs}
+    kwargs = {**RECOMMENDED, "preserve": "outputs", "output_tol": 1e-4, **kwargs}
     level1 = [*tasks.barriers, tasks.ee_position, tasks.ee_attitude]
     level2 = [tasks.base_position, tasks.joint_velocity]
     return CLFECBFController(model, [level1, level2], **kwargs)

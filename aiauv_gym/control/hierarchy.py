@@ -379,6 +379,8 @@ class HierarchicalQP:
         carry_tol: Relative tolerance :math:`\tau_0` of the carried rows.
         soften_weight: Slack weight of the hard barrier rows in rung 2.
         raise_on_failure: Raise :class:`~aiauv_gym.errors.QPError` instead of falling back.
+        output_tol: Absolute tolerance added to the carried ``Level.task_rows``
+            (``|T u - T u*| <= tau + output_tol``); 0 keeps the outputs exactly.
 
     Raises:
         ConfigurationError: For no levels or negative row counts.
@@ -397,6 +399,7 @@ class HierarchicalQP:
         carry_tol: float = 1e-7,
         soften_weight: float = 1e6,
         raise_on_failure: bool = False,
+        output_tol: float = 0.0,
     ):
         self.m = int(n_inputs)
         self.shapes = tuple(LevelShape(*map(int, s)) for s in level_shapes)
@@ -410,6 +413,9 @@ class HierarchicalQP:
         if not (carry_tol >= 0 and soften_weight > 0 and np.isfinite(soften_weight)):
             raise ParameterError("carry_tol must be >= 0 and soften_weight positive finite")
         self.carry_tol, self.soften_weight = float(carry_tol), float(soften_weight)
+        if not (output_tol >= 0 and np.isfinite(output_tol)):
+            raise ParameterError(f"output_tol must be >= 0 and finite, got {output_tol}")
+        self.output_tol = float(output_tol)
         self.raise_on_failure, self.backend = bool(raise_on_failure), backend
         self._qps = [DenseQP(*self._size(k), backend=backend) for k in range(len(self.shapes))]
         self._soft_qp: DenseQP | None = None
@@ -520,6 +526,7 @@ class _Run:
         self.slacks: list[dict[str, float]] = [{} for _ in range(n)]
         self.times = [0.0] * n
         self.G = np.zeros((0, hqp.m))
+        self.extra = np.zeros(0)  # absolute tolerance added per carried row
         self.notes: list[str] = []
 
     def _solve_level(self, k: int, u_last: np.ndarray | None, soften: bool) -> np.ndarray | None:
@@ -546,12 +553,15 @@ class _Run:
     def _carried_rhs(self, u_last: np.ndarray) -> np.ndarray:
         r"""Right-hand side :math:`G u^*_{n-1} + \tau` of the carried rows (3.63)-(3.64)."""
         g = self.G @ u_last
-        return g + self.hqp.carry_tol * (1.0 + np.abs(g))
+        return g + self.hqp.carry_tol * (1.0 + np.abs(g)) + self.extra
 
     def _carry(self, k: int) -> None:
         r"""Append level ``k``'s rows, in :math:`\le` form, to the carried matrix G."""
         r = self.rows[k]
         self.G = np.vstack([self.G, r.clf_a, -r.bar_a, r.task_a, -r.task_a])
+        n_rows, n_out = r.clf_b.size + r.bar_b.size, 2 * r.task_a.shape[0]
+        extra = np.concatenate([np.zeros(n_rows), np.full(n_out, self.hqp.output_tol)])
+        self.extra = np.concatenate([self.extra, extra])
 
     def _maybe_raise(self, k: int, res: QPResult, problem: QPProblem, soften: bool) -> None:
         """Raise QPError for a failed level when the hierarchy is set to."""

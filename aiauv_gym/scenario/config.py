@@ -61,6 +61,7 @@ class ScenarioConfig:
     barrier_tightening: float = 0.0
     clf_normalization: str = "sqrt"
     preserve: str = "outputs"
+    output_tol: float = 1e-4
     extra: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
@@ -83,6 +84,7 @@ class ScenarioConfig:
                 "barrier_tightening",
                 "clf_normalization",
                 "preserve",
+                "output_tol",
             }
         )
         if missing:

@@ -79,7 +79,9 @@ def make_controller(name: str, model: AIAUV, cfg: ScenarioConfig) -> CLFECBFCont
     tasks = thesis_tasks(model, cfg.obstacle_list, cfg.gains)
     common = {"u_max": cfg.u_max, "du_max": cfg.du_max, "rate_penalty": cfg.rate_penalty}
     if name == "hierarchical":
-        return hierarchical_controller(model, tasks, preserve=cfg.preserve, **common)
+        return hierarchical_controller(
+            model, tasks, preserve=cfg.preserve, output_tol=cfg.output_tol, **common
+        )
     if name == "n_task":
         return n_task_controller(model, tasks, **common)
     raise ConfigurationError(f"controller must be one of {CONTROLLERS}, got {name!r}")
