@@ -430,15 +430,12 @@ def _singular_index(pk: tuple, theta: np.ndarray, bt: np.ndarray, dbt: np.ndarra
 
 
 @njit(**_JIT)
-def actuation_index_kernel(pk: tuple, theta: np.ndarray):
-    """sigma_b = det(B B^T), its gradient (n,) and Hessian (n, n) from the packed parameters.
+def _factor(bt: np.ndarray):
+    """Cholesky factor of G = B B^T, sigma = det G, and whether the analytic path applies.
 
-    No validation: ``theta`` must be a finite float64 array of shape (n,).
-
-    Returns:
-        ``(sigma, grad, hess)``.
+    The analytic path needs Cholesky to succeed and sigma > SINGULAR_RTOL * prod(diag G)
+    (see the module docstring).
     """
-    bt, dbt, ddbt = thruster_columns(pk, theta, True)
     g = _gram(bt)
     low, ok = _cholesky(g)
     scale = 1.0
@@ -448,7 +445,21 @@ def actuation_index_kernel(pk: tuple, theta: np.ndarray):
     if ok:
         for i in range(g.shape[0]):
             sigma *= low[i, i] * low[i, i]
-    if ok and sigma > SINGULAR_RTOL * scale:
+    return low, sigma, ok and sigma > SINGULAR_RTOL * scale
+
+
+@njit(**_JIT)
+def actuation_index_kernel(pk: tuple, theta: np.ndarray):
+    """sigma_b = det(B B^T), its gradient (n,) and Hessian (n, n) from the packed parameters.
+
+    No validation: ``theta`` must be a finite float64 array of shape (n,).
+
+    Returns:
+        ``(sigma, grad, hess)``.
+    """
+    bt, dbt, ddbt = thruster_columns(pk, theta, True)
+    low, sigma, regular = _factor(bt)
+    if regular:
         grad, hess = _regular_index(bt, dbt, ddbt, low, sigma)
         return sigma, grad, hess
     return _singular_index(pk, theta, bt, dbt)
@@ -514,16 +525,8 @@ def actuation_index_directional_kernel(pk: tuple, theta: np.ndarray, v: np.ndarr
         ``(sigma, grad, vHv)``.
     """
     bt, dbt, ddbt = thruster_columns(pk, theta, True)
-    g = _gram(bt)
-    low, ok = _cholesky(g)
-    scale = 1.0
-    for i in range(g.shape[0]):
-        scale *= g[i, i]
-    sigma = 1.0
-    if ok:
-        for i in range(g.shape[0]):
-            sigma *= low[i, i] * low[i, i]
-    if ok and sigma > SINGULAR_RTOL * scale:
+    low, sigma, regular = _factor(bt)
+    if regular:
         grad, q = _regular_directional(bt, dbt, ddbt, v, low, sigma)
         return sigma, grad, q
     sigma, grad = _adjugate_gradient(bt, dbt)
