@@ -329,6 +329,7 @@ class AIAUVBaseEnv(gym.Env):
         self._obstacles = [(np.asarray(c, dtype=float).copy(), float(r)) for c, r in spec.obstacles]
         self._barriers = self._make_barriers(self._obstacles) if barriers is None else barriers
         self._u_prev = np.zeros(self.n_inputs)
+        self._next_input: np.ndarray | None = None
         self._healthy = True
         self._t = 0.0
         self._start_position = self._x[:3].copy()
@@ -364,9 +365,33 @@ class AIAUVBaseEnv(gym.Env):
         lo = np.minimum(np.maximum(self._u_prev - du, -u_max), u_max)
         return lo, np.minimum(np.maximum(self._u_prev + du, -u_max), u_max)
 
+    def set_next_input(self, u: np.ndarray) -> None:
+        """Make the next :meth:`step` apply exactly ``u`` instead of its action's input.
+
+        For a safety layer (:class:`~aiauv_gym.wrappers.SafetyFilter`) that has checked
+        ``u`` itself: the env applies it bit for bit (no rescaling round trip) and then
+        forgets it. ``info["commanded_input"]`` still reports the action's input.
+
+        Args:
+            u: Input [N, N m], inside :meth:`input_box`. Shape (15,).
+
+        Raises:
+            InputShapeError, NonFiniteError: For a wrong shape or NaN.
+            ConfigurationError: If ``u`` leaves the input and rate box.
+        """
+        u = as_vector(u, self.n_inputs, "next input")
+        lo, hi = self.input_box()
+        if np.any(u < lo) or np.any(u > hi):
+            excess = float(np.max(np.maximum(lo - u, u - hi)))
+            raise ConfigurationError(f"set_next_input: u leaves the input and rate box by {excess}")
+        self._next_input = u.copy()
+
     def step(self, action: np.ndarray):
         """Apply one control period of the scaled, rate-limited input."""
         u_cmd, u = self.scale_action(action)
+        override = self._next_input
+        if override is not None:
+            u, self._next_input = override, None
         u_before = self._u_prev
         x_before = self._x
         diverged = False
@@ -388,7 +413,7 @@ class AIAUVBaseEnv(gym.Env):
         info.update(
             commanded_input=u_cmd,
             applied_input=u.copy(),
-            input_clipped=bool(np.max(np.abs(u - u_cmd)) > 1e-9),
+            input_clipped=override is None and bool(np.max(np.abs(u - u_cmd)) > 1e-9),
             out_of_domain=out_of_domain,
             diverged=diverged,
         )

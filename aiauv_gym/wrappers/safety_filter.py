@@ -1,71 +1,54 @@
-r"""CBF safety filter: the closest safe input to the agent's, by the controller's QP machinery.
+r"""Safety filter with a certificate: every applied input is provably recoverable.
 
-At every step the filter turns the agent's action into the nominal input the env
-would apply, :math:`u_{rl}` (scaled by ``u_max`` and clipped into the env's input and
-rate box), and solves
+The filter sits between an agent and an AIAUV env. At every step it turns the
+agent's action into the input the env would apply, :math:`u_{rl}` (the env's own
+:meth:`~aiauv_gym.envs.base.AIAUVBaseEnv.scale_action`: scaled and clipped into the
+input and rate box), and applies the first of these candidates that the
+**backup certificate** (:mod:`aiauv_gym.wrappers.certificate`) accepts:
 
-.. math::
+====  ==============  ==============================================================
+rung  source          candidate
+====  ==============  ==============================================================
+0     ``nominal``     :math:`u_{rl}` itself: a safe action passes unchanged
+1     ``projection``  the closest input to :math:`u_{rl}` that satisfies the barrier
+                      rows of a CBF-QP (``mode``, ``barrier_model``, ``tightening``)
+2     ``blend``       halfway between the projection (or :math:`u_{rl}`) and the brake
+3     ``brake``       the brake backup input :math:`B^+(-K M \zeta)`, clipped to the box
+4     ``uncertified`` the brake, although its certificate failed (only reachable when
+                      the plant leaves the model: a disturbance beyond the margins,
+                      model mismatch); counted and flagged ``certified = False``
+====  ==============  ==============================================================
 
-    \min_u \; (u - u_{rl})^\top W (u - u_{rl}) \quad \text{s.t.} \quad
-    a_k^\top u \ge b_k \ \ \forall k, \quad
-    \max(-u_{\max}, u_{\text{prev}} - \Delta u_{\max}) \le u
-        \le \min(u_{\max}, u_{\text{prev}} + \Delta u_{\max}),
+A candidate is certified when the model, integrated exactly as the env integrates
+it, keeps every barrier of the env (obstacles, actuation index, joint limits) at or
+above its margin at every substep of one control period with the candidate and
+then of the brake until the tail bound shows the vehicle comes to rest inside the
+safe set. The env's input and rate box hold for every input of the rollout, so the
+held input is part of the certified state.
 
-where each :math:`a_k^\top u \ge b_k` is a barrier row of one of the env's barriers
-(the :mod:`aiauv_gym.control.barriers` objects of ``env.unwrapped.barriers``: obstacle,
-actuation index, joint limits) at the current state, and the box is the env's own
-(same ``u_max``, same ``du_max``).
+**Guarantee** (``docs/safety.md``): if the env's model is the plant (no disturbance
+beyond the margins), the start state is certified (an env start at rest inside the
+safe set is), then by induction every step finds a certified candidate (rung 3 at
+worst: the brake continues the plan certified one step earlier), so every barrier
+stays >= 0 at every control sample and model substep, for every action sequence.
+The tail after the rollout rests on the energy bound of ``docs/safety.md``.
 
-Barrier rows (``barrier_model``):
+The CBF-QP of rung 1 is the package's hierarchy machinery: ``mode="single"`` puts
+every barrier row in one QP, ``"hierarchical"`` puts the obstacle rows at level 1 and
+the actuation-index and joint-limit rows at level 2. Its answer is only a candidate,
+so a QP failure costs permissiveness, never safety.
 
-* ``"rate_aware"`` (default): the sampled relative-degree-3 rows of
-  :class:`~aiauv_gym.control.barriers.RateAwareECBF`, which treat the held input as
-  state and its change as the input, so the rows stay satisfiable under the rate
-  bound (an input towards a limit is taken back in time, one rate step at a time).
-  Costs one extra model evaluation per step.
-* ``"ecbf"``: the plain relative-degree-2 ECBF rows of
-  :meth:`~aiauv_gym.control.barriers.Barrier.rows` (gains ``gains``). They ignore the
-  rate bound: worst-case agents (joint torques held into a limit, bang-bang, full
-  thrust with joints towards the obstacle) drive the QP infeasible and cross joint
-  limits by up to 1.9 rad over 12 seeded 100-step episodes, against a minimum h of
-  +0.02 with ``"rate_aware"`` (``tests/test_safety_filter.py``).
+Which action does the agent learn from? The env applies (and returns transitions
+for) the *filtered* input, but SB3 and Gymnasium store the action the agent
+*proposed*. The applied input is in ``info["safety"]["applied_input"]``;
+``correction_penalty`` adds a reward term ``-w ||(u_safe - u_rl) / u_max||^2`` so the
+agent can learn to propose safe actions.
 
-The QP is a
-:class:`~aiauv_gym.control.hierarchy.HierarchicalQP` with ``H = W`` and
-``c = -2 W u_rl``. Because the box is the env's, the env applies the filtered input
-unchanged (``info["input_clipped"]`` stays False): clipping after the filter would
-void its guarantee.
-
-Modes:
-
-* ``"single"`` (default): one level, every barrier row hard.
-* ``"hierarchical"``: strict priority through the same hierarchy code. Level 1 holds
-  the obstacle rows, level 2 the actuation-index and joint-limit rows; the agent's
-  objective is the cost of every level, so it has the lowest priority and never
-  trades against a barrier. When the rows cannot all hold, the fallback keeps
-  collision avoidance (rung 1) instead of softening every barrier (rung 2). Level 2
-  keeps level 1's rows at least as satisfied as level 1's solution did (the
-  hierarchy's carried rows), so this mode can be more conservative than ``"single"``.
-
-Infeasible QPs use the hierarchy's documented fallback ladder (rung 2: barriers
-softened with a large penalty; rung 3: previous input held); the rung and status are
-in ``info["safety"]``.
-
-Sampling: both row kinds rest on a model of the step (continuous-time for
-``"ecbf"``, a Taylor step for ``"rate_aware"``), while the env holds the input for a
-whole control period (0.1 s) and the joints are fast, so h can dip a few hundredths
-below the rows' bound. The filter
-therefore enforces *tightened* copies of the env's barriers, built with the same
-classes: the obstacle margin grows by ``tightening["obstacle"]`` [m], ``sigma_min``
-by ``tightening["actuation_index"]`` and each joint range shrinks by
-``tightening["joint_limits"]`` [rad] at both ends. The env's own barriers (those of
-``info["cost"]``) then stay >= 0. ``tightening={}`` turns this off.
-
-Which action does the agent learn from? The env receives (and returns transitions
-for) the *filtered* action, but SB3 and Gymnasium store the action the agent
-*proposed* in their buffers: the agent learns as if its proposal had been applied
-and the filter were part of the environment. The applied action is in
-``info["safety"]["applied_action"]`` for algorithms that want to learn from it.
+Stacking: ``SafetyFilter`` must see the base env's action space. Wrappers that do
+not change the action (``TimeLimit``, ``OrderEnforcing``, ``RecordEpisodeStatistics``,
+observation and reward wrappers) may sit below it; an ``ActionWrapper`` below it is
+refused at construction. Put action wrappers outside:
+``RescaleAction(SafetyFilter(env), -2, 2)``.
 
 Example:
     >>> import gymnasium as gym, aiauv_gym
@@ -73,12 +56,13 @@ Example:
     >>> env = SafetyFilter(gym.make("aiauv_gym/AIAUVReach-v0"))
     >>> obs, info = env.reset(seed=0)
     >>> obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
-    >>> info["safety"]["intervened"]
+    >>> info["safety"]["certified"], info["safety"]["source"]
 """
 
 from __future__ import annotations
 
 import math
+import time
 from typing import Any
 
 import gymnasium as gym
@@ -94,35 +78,55 @@ from aiauv_gym.control.barriers import (
 from aiauv_gym.control.hierarchy import BarrierRow, HierarchicalQP, Level, LevelShape, Objective
 from aiauv_gym.control.qp import DEFAULT_BACKEND
 from aiauv_gym.errors import ConfigurationError, InputShapeError, NonFiniteError
+from aiauv_gym.wrappers.certificate import (
+    DEFAULT_BRAKE_RATE,
+    DEFAULT_MAX_STEPS,
+    DEFAULT_TAIL_FACTOR,
+    BackupCertifier,
+)
 
 MODES = ("single", "hierarchical")
 BARRIER_MODELS = ("rate_aware", "ecbf")
+SOURCES = ("nominal", "projection", "blend", "brake", "uncertified")
+"""What was applied, by rung (module docstring)."""
 DEFAULT_TIGHTENING = {"obstacle": 0.02, "actuation_index": 0.02, "joint_limits": 0.05}
-"""Default robustness margins of the filter's barriers: [m], [-], [rad]."""
+"""Margins of the projection stage's barriers: [m], [-], [rad] (candidates only)."""
+MARGIN_KINDS = ("obstacle", "actuation_index", "joint_limits")
 
 
 class SafetyFilter(gym.Wrapper):
-    """Minimally modify the agent's action so that every ECBF row holds.
+    """Apply the agent's input when it is certified safe, else the nearest certified one.
 
     Args:
-        env: An AIAUV env (possibly wrapped); its unwrapped env provides ``barriers``,
-            ``context``, ``last_input``, ``input_box``, ``input_limit``, ``du_max``.
-        mode: ``"single"`` or ``"hierarchical"`` (see the module docstring).
-        weights: Diagonal of W (shape (15,)) or a full W (shape (15, 15)); default I.
-        intervention_tol: ``||u_safe - u_rl||`` above which a step counts as an
-            intervention [N, N m].
+        env: An AIAUV env (possibly wrapped by wrappers that leave actions alone).
+        mode: ``"single"`` or ``"hierarchical"``: the CBF-QP of the projection stage.
+        weights: Diagonal of W (shape (15,)) or a full W (shape (15, 15)) of the
+            projection's cost ``(u - u_rl)^T W (u - u_rl)``; default I.
+        intervention_tol: A step counts as an intervention when some input changes by
+            more than this fraction of the input limit (default 1e-3: 0.05 N).
         backend: QP backend of :mod:`aiauv_gym.control.qp`.
-        tightening: Robustness margins per barrier kind, keys ``"obstacle"`` [m],
-            ``"actuation_index"`` and ``"joint_limits"`` [rad]; missing keys are 0.
-            Default :data:`DEFAULT_TIGHTENING`.
+        tightening: Margins of the projection stage's barriers, keys ``"obstacle"``
+            [m], ``"actuation_index"``, ``"joint_limits"`` [rad]; default
+            :data:`DEFAULT_TIGHTENING`. They shape the candidate only.
         gains: ECBF gains (k_0, k_1) of the ``"ecbf"`` rows.
-        barrier_model: ``"rate_aware"`` (default) or ``"ecbf"`` (module docstring).
+        barrier_model: ``"rate_aware"`` (default) or ``"ecbf"`` rows in the projection.
         poles: Poles [1/s] of the ``"rate_aware"`` barrier chain.
+        margins: Margins the certificate keeps on the env's barriers (same keys as
+            ``tightening``); default the env's ``disturbance_margins`` (zero for
+            Reach; StationKeeping's cover its bounded kicks).
+        brake_rate: K [1/s] of the brake backup.
+        tail_factor: Safety factor of the certificate's tail bound.
+        max_rollout_steps: Longest certificate rollout [control periods].
+        correction_penalty: Weight w of the reward term ``filter_correction``.
+        record_timing: Put the wall time of the filter in ``info["safety"]``
+            (off by default: wall time breaks determinism checks); the last value
+            is always in :attr:`last_filter_time_s`.
 
     Raises:
-        ConfigurationError: For an env without the AIAUV attributes, a bad mode or
-            barrier model.
+        ConfigurationError: For an env without the AIAUV attributes, an action wrapper
+            below the filter, a bad mode, barrier model or margin.
         NonFiniteError: From :meth:`step`, for a NaN or infinite action.
+        RuntimeError: From :meth:`step`, if the env did not apply the filtered input.
     """
 
     def __init__(
@@ -130,18 +134,25 @@ class SafetyFilter(gym.Wrapper):
         env: gym.Env,
         mode: str = "single",
         weights: np.ndarray | None = None,
-        intervention_tol: float = 1e-6,
+        intervention_tol: float = 1e-3,
         backend: str = DEFAULT_BACKEND,
         tightening: dict[str, float] | None = None,
         gains: tuple[float, float] = (3.0, 4.0),
         barrier_model: str = "rate_aware",
         poles: tuple[float, float, float] = (1.0, 2.0, 6.0),
+        margins: dict[str, float] | None = None,
+        brake_rate: float = DEFAULT_BRAKE_RATE,
+        tail_factor: float = DEFAULT_TAIL_FACTOR,
+        max_rollout_steps: int = DEFAULT_MAX_STEPS,
+        correction_penalty: float = 0.0,
+        record_timing: bool = False,
     ) -> None:
         super().__init__(env)
         base = env.unwrapped
-        for attr in ("obstacles", "context", "scale_action", "input_limit", "du_max"):
+        for attr in ("obstacles", "context", "scale_action", "set_next_input", "du_max"):
             if not hasattr(base, attr):
                 raise ConfigurationError(f"SafetyFilter needs an AIAUV env; {base!r} has no {attr}")
+        _refuse_action_wrappers(env)
         if mode not in MODES:
             raise ConfigurationError(f"mode must be one of {MODES}, got {mode!r}")
         if barrier_model not in BARRIER_MODELS:
@@ -153,20 +164,31 @@ class SafetyFilter(gym.Wrapper):
         self._rate_aware = RateAwareECBF(base.model, base.dt, poles)
         self.m = base.n_inputs
         self.W = self._weight_matrix(weights)
+        if not (0 < intervention_tol < 1):
+            raise ConfigurationError(f"intervention_tol must be in (0, 1), got {intervention_tol}")
         self.intervention_tol = float(intervention_tol)
         self.backend = backend
-        tight = dict(DEFAULT_TIGHTENING if tightening is None else tightening)
-        unknown = set(tight) - set(DEFAULT_TIGHTENING)
-        if unknown or any(not v >= 0 for v in tight.values()):
+        self.tightening = _margins(
+            DEFAULT_TIGHTENING if tightening is None else tightening, "tightening"
+        )
+        default_margins = getattr(base, "disturbance_margins", {})
+        self.margins = _margins(default_margins if margins is None else margins, "margins")
+        if not (brake_rate > 0 and tail_factor >= 1 and int(max_rollout_steps) >= 2):
             raise ConfigurationError(
-                f"tightening takes values >= 0 for {sorted(DEFAULT_TIGHTENING)}, got {tight}"
+                "need brake_rate > 0, tail_factor >= 1, max_rollout_steps >= 2; got "
+                f"{brake_rate}, {tail_factor}, {max_rollout_steps}"
             )
-        self.tightening = {k: float(tight.get(k, 0.0)) for k in DEFAULT_TIGHTENING}
+        if not (correction_penalty >= 0 and math.isfinite(correction_penalty)):
+            raise ConfigurationError(f"correction_penalty must be >= 0, got {correction_penalty}")
+        self.correction_penalty = float(correction_penalty)
+        self.record_timing = bool(record_timing)
         self.gains = (float(gains[0]), float(gains[1]))
+        self.certifier = BackupCertifier(
+            base, self.margins, float(brake_rate), float(tail_factor), int(max_rollout_steps)
+        )
+        self.last_filter_time_s = 0.0
         self._barriers: list[Barrier] = []
         self._barrier_key: object = None
-        self._qp: HierarchicalQP | None = None
-        self._shapes: tuple[LevelShape, ...] = ()
         self._reset_summary()
 
     def _weight_matrix(self, weights: np.ndarray | None) -> np.ndarray:
@@ -183,9 +205,20 @@ class SafetyFilter(gym.Wrapper):
 
     # ------------------------------------------------------------------ API
     def reset(self, **kwargs):
-        """Reset the env and the episode summary."""
+        """Reset the env, the certificate's obstacles and the episode summary."""
         self._reset_summary()
-        return self.env.reset(**kwargs)
+        obs, info = self.env.reset(**kwargs)
+        base = self.env.unwrapped
+        self.certifier.set_obstacles(base.obstacles, base.obstacle_margin)
+        start = self.certifier.certify(
+            base.state, self.certifier.brake(base.state, base.last_input)
+        )
+        if not start.ok:
+            gym.logger.warn(
+                "SafetyFilter: the start state is not certified (brake rollout: "
+                f"{start.reason}); the guarantee starts at the first certified step"
+            )
+        return obs, info
 
     def step(self, action: np.ndarray):
         """Filter ``action`` (never modified in place), step the env, report in ``info``."""
@@ -195,45 +228,110 @@ class SafetyFilter(gym.Wrapper):
         if not np.isfinite(proposed).all():
             raise NonFiniteError(f"SafetyFilter got a NaN or infinite action: {proposed}")
         base = self.env.unwrapped
+        start = time.perf_counter()
         u_cmd, u_rl = base.scale_action(proposed)
-        values, result = self.filter_input(u_rl)
-        u_safe = result.u
-        applied = u_safe / base.input_limit
-        obs, reward, terminated, truncated, info = self.env.step(applied)
+        decision = self.filter_input(u_rl)
+        u_safe = decision["applied_input"]
+        self.last_filter_time_s = time.perf_counter() - start
+        base.set_next_input(u_safe)
+        obs, reward, terminated, truncated, info = self.env.step(proposed)
+        applied = info.get("applied_input")
+        if applied is None or not np.array_equal(applied, u_safe):
+            raise RuntimeError(
+                "SafetyFilter: the env did not apply the filtered input; a wrapper between the "
+                "filter and the base env changes actions or steps another env"
+            )
         diff = u_safe - u_rl
+        u_max = base.input_limit
         gap = math.sqrt(float(diff @ diff))
         safety = {
             "proposed_action": proposed,
             "proposed_input": u_cmd,
             "nominal_input": u_rl,
-            "applied_action": applied,
-            "applied_input": u_safe.copy(),
-            "intervened": gap > self.intervention_tol,
+            "applied_action": u_safe / u_max,
+            **decision,
+            "intervened": bool(np.max(np.abs(diff)) > self.intervention_tol * u_max),
             "correction_norm": gap,
-            "barriers": values,
-            "min_barrier": min(values.values()),
-            "qp_status": result.status,
-            "fallback_rung": result.rung,
-            "qp_message": result.message,
-            "solve_time_s": result.solve_time_s,
+            "relative_correction": gap / max(math.sqrt(float(u_rl @ u_rl)), u_max),
+            "barriers": info["barriers"],
+            "min_barrier": info["min_barrier"],
         }
+        if self.record_timing:
+            safety["filter_time_s"] = self.last_filter_time_s
+        if self.correction_penalty > 0:
+            term = -self.correction_penalty * float((diff / u_max) @ (diff / u_max))
+            reward = float(reward) + term
+            info.setdefault("reward_terms", {})["filter_correction"] = term
+            info["reward_filter_correction"] = term
         info["safety"] = safety
         self._update_summary(safety, info)
         if terminated or truncated:
             info["safety_episode"] = self.episode_summary()
         return obs, reward, terminated, truncated, info
 
-    def filter_input(self, u_rl: np.ndarray):
-        """Solve the filter QP at the env's current state for a nominal input ``u_rl``.
+    def filter_input(self, u_rl: np.ndarray) -> dict[str, Any]:
+        """Choose the applied input for a nominal input ``u_rl`` at the env's current state.
+
+        Args:
+            u_rl: Nominal input [N, N m], inside the env's input and rate box. Shape (15,).
 
         Returns:
-            ``(barrier values {name: h}, HierarchyResult)``.
+            ``{"applied_input", "rung", "source", "certified", "certificate_steps",
+            "certificate_margin", "rollouts", "qp_status"}`` (module docstring).
         """
         base = self.env.unwrapped
-        u_prev, obj = base.last_input, Objective(self.W, -2.0 * self.W @ u_rl)
+        x, u_prev = base.state, base.last_input
+        cert = self.certifier
+        rollouts = 1
+        result = cert.certify(x, u_rl)
+        qp_status = None
+        if result.ok:
+            return self._decision(u_rl, 0, result, rollouts, qp_status)
+        brake = cert.brake(x, u_prev)
+        projection, qp_status = self._project(u_rl, u_prev)
+        anchor = u_rl
+        if projection is not None:
+            anchor = projection
+            rollouts += 1
+            result = cert.certify(x, projection)
+            if result.ok:
+                return self._decision(projection, 1, result, rollouts, qp_status)
+        blend = 0.5 * (anchor + brake)
+        rollouts += 1
+        result = cert.certify(x, blend)
+        if result.ok:
+            return self._decision(blend, 2, result, rollouts, qp_status)
+        rollouts += 1
+        result = cert.certify(x, brake)
+        return self._decision(brake, 3 if result.ok else 4, result, rollouts, qp_status)
+
+    @staticmethod
+    def _decision(u, rung: int, result, rollouts: int, qp_status) -> dict[str, Any]:
+        return {
+            "applied_input": np.array(u, dtype=np.float64),
+            "rung": rung,
+            "source": SOURCES[rung],
+            "certified": bool(result.ok),
+            "certificate_steps": result.steps,
+            "certificate_margin": result.min_barrier,
+            "rollouts": rollouts,
+            "qp_status": qp_status,
+        }
+
+    def _project(self, u_rl: np.ndarray, u_prev: np.ndarray):
+        """The CBF-QP projection of ``u_rl`` (``None`` if the QP found no answer)."""
+        base = self.env.unwrapped
+        obj = Objective(self.W, -2.0 * self.W @ u_rl)
         levels = self._levels(self.filter_barriers(), base.context, u_prev)
-        result = self._hierarchy(levels, base).solve(levels, obj, u_prev)
-        return base.barrier_values, result
+        shapes = tuple(LevelShape.of(level) for level in levels)
+        # a fresh QP every time: no warm start survives, so a seed (or a pickle) fixes
+        # the rollout bit for bit
+        qp = HierarchicalQP(self.m, shapes, base.input_limit, base.du_max, backend=self.backend)
+        res = qp.solve(levels, obj, u_prev)
+        if res.rung > 0:
+            return None, res.status
+        lo, hi = base.input_box()
+        return np.minimum(np.maximum(res.u, lo), hi), res.status
 
     # ------------------------------------------------------------- internals
     def rows(self, ctx, u_prev: np.ndarray) -> list[list[BarrierRow]]:
@@ -287,43 +385,56 @@ class SafetyFilter(gym.Wrapper):
             return [Level((), tuple(groups[0] + groups[1]))]
         return [Level((), tuple(rows)) for rows in groups if rows]
 
-    def _hierarchy(self, levels: list[Level], base) -> HierarchicalQP:
-        shapes = tuple(LevelShape.of(level) for level in levels)
-        if self._qp is None or shapes != self._shapes:
-            self._qp = HierarchicalQP(
-                self.m, shapes, base.input_limit, base.du_max, backend=self.backend
-            )
-            self._shapes = shapes
-        return self._qp
-
     def _reset_summary(self) -> None:
-        self._n = self._n_int = self._n_viol = self._n_fallback = 0
+        self._n = self._n_int = self._n_viol = self._n_uncert = 0
+        self._rungs = [0] * len(SOURCES)
         self._min_h = np.inf
-        self._solve_time = 0.0
+        self._corr = 0.0
+        self._rollouts = 0
 
     def _update_summary(self, safety: dict[str, Any], info: dict[str, Any]) -> None:
         self._n += 1
         self._n_int += int(safety["intervened"])
         self._n_viol += int(info.get("cost", 0.0) > 0)
-        self._n_fallback += int(safety["fallback_rung"] > 0)
-        self._min_h = min(self._min_h, safety["min_barrier"], info.get("min_barrier", np.inf))
-        self._solve_time += safety["solve_time_s"]
+        self._n_uncert += int(not safety["certified"])
+        self._rungs[safety["rung"]] += 1
+        self._min_h = min(self._min_h, safety["min_barrier"])
+        self._corr += safety["relative_correction"]
+        self._rollouts += safety["rollouts"]
 
-    def episode_summary(self) -> dict[str, float]:
-        """Steps, intervention rate, minimum h, violations and fallbacks so far this episode."""
+    def episode_summary(self) -> dict[str, Any]:
+        """Steps, interventions, rung counts, minimum h and violations so far this episode."""
         n = max(self._n, 1)
         return {
             "steps": self._n,
             "interventions": self._n_int,
             "intervention_rate": self._n_int / n,
+            "mean_relative_correction": self._corr / n,
+            "rung_counts": dict(zip(SOURCES, self._rungs, strict=True)),
+            "uncertified_steps": self._n_uncert,
             "min_barrier": float(self._min_h),
             "violations": self._n_viol,
-            "fallbacks": self._n_fallback,
-            "mean_solve_time_s": self._solve_time / n,
+            "mean_rollouts": self._rollouts / n,
         }
 
-    def __getstate__(self) -> dict[str, Any]:
-        state = self.__dict__.copy()
-        state["_qp"] = None  # the solver objects are rebuilt on the next step
-        state["_shapes"] = ()
-        return state
+
+def _margins(values: dict[str, float], name: str) -> dict[str, float]:
+    unknown = set(values) - set(MARGIN_KINDS)
+    if unknown or any(not (float(v) >= 0 and math.isfinite(float(v))) for v in values.values()):
+        raise ConfigurationError(
+            f"{name} takes finite values >= 0 for {list(MARGIN_KINDS)}, got {values}"
+        )
+    return {k: float(values.get(k, 0.0)) for k in MARGIN_KINDS}
+
+
+def _refuse_action_wrappers(env: gym.Env) -> None:
+    """Raise if a wrapper between the filter and the base env may change actions."""
+    inner = env
+    while isinstance(inner, gym.Wrapper):
+        if isinstance(inner, gym.ActionWrapper):
+            name = type(inner).__name__
+            raise ConfigurationError(
+                f"SafetyFilter must see the base env's actions, but {name} below it changes "
+                f"them; wrap it outside instead: {name}(SafetyFilter(env), ...)"
+            )
+        inner = inner.env
