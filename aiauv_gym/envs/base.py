@@ -466,6 +466,11 @@ class AIAUVBaseEnv(gym.Env):
     def _on_reset(self) -> None:
         """Per-task reset bookkeeping (after the episode is set)."""
 
+    @property
+    def disturbance_margins(self) -> dict[str, float]:
+        """Barrier margins per kind that cover this env's known disturbance; none here."""
+        return {}
+
     def _disturb(self, x: np.ndarray) -> np.ndarray:
         """Disturbance applied to the state before a step; none by default."""
         return x

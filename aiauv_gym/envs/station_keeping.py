@@ -6,6 +6,7 @@ import numpy as np
 
 from aiauv_gym.envs.base import EpisodeSpec, _check_weight
 from aiauv_gym.envs.reach import AIAUVReachEnv
+from aiauv_gym.model.kinematics import quat_to_rot
 
 
 class AIAUVStationKeepingEnv(AIAUVReachEnv):
@@ -14,11 +15,14 @@ class AIAUVStationKeepingEnv(AIAUVReachEnv):
     ## Description
     The vehicle of :class:`~aiauv_gym.envs.reach.AIAUVReachEnv` starts at rest; the
     target is the start pose of the end-effector and the start position of the base.
-    At every step, with probability ``kick_probability``, a disturbance adds a random
-    velocity (normal, std ``kick_std`` [m/s] and [rad/s] per axis) to the base twist,
-    standing for waves and turbulence. A spherical obstacle sits 0.25-0.5 m from the
-    end-effector. The kicks are not in the model that the barriers (and the safety
-    filter) use, so forward invariance of the safe set is not guaranteed here.
+    At every step, with probability ``kick_probability``, a disturbance (waves,
+    turbulence) translates the whole vehicle: it adds a world-frame velocity to every
+    link, each axis drawn from a normal law of std ``kick_std`` [m/s] clipped to
+    ``+-kick_bound`` [m/s]. The kicks are **bounded**, so the safety filter can cover
+    them with margins: :attr:`disturbance_margins` (per barrier kind, proportional to
+    ``kick_bound``, from ``benchmarks/kick_margins.py``) is what
+    :class:`~aiauv_gym.wrappers.SafetyFilter` keeps by default (``docs/safety.md``).
+    A spherical obstacle sits 0.25-0.5 m from the end-effector.
 
     ## Action Space
     As :class:`~aiauv_gym.envs.reach.AIAUVReachEnv`: ``Box(-1, 1, (15,), float32)``,
@@ -51,12 +55,14 @@ class AIAUVStationKeepingEnv(AIAUVReachEnv):
         w_base: Weight of the base-position term [1/m].
         base_tolerance: Base position tolerance of success [m].
         kick_probability: Chance of a velocity kick per step.
-        kick_std: Standard deviation of a kick per axis [m/s], [rad/s].
+        kick_std: Standard deviation of a kick per axis [m/s] (world frame).
+        kick_bound: Largest kick per axis [m/s]; the normal draw is clipped to it.
         obstacle_distance: Range of the obstacle's distance from the end-effector [m].
         **kwargs: Passed to :class:`~aiauv_gym.envs.reach.AIAUVReachEnv`.
 
     ## Version History
-    * v0: initial version.
+    * v0: kicks are bounded world-frame translations (0.2.0; before: unbounded
+      normal kicks of the base twist, std 0.05 m/s and rad/s).
     """
 
     def __init__(
@@ -64,7 +70,8 @@ class AIAUVStationKeepingEnv(AIAUVReachEnv):
         w_base: float = 1.0,
         base_tolerance: float = 0.1,
         kick_probability: float = 0.05,
-        kick_std: float = 0.05,
+        kick_std: float = 0.005,
+        kick_bound: float = 0.01,
         obstacle_distance: tuple[float, float] = (0.25, 0.5),
         **kwargs,
     ) -> None:
@@ -72,6 +79,7 @@ class AIAUVStationKeepingEnv(AIAUVReachEnv):
         self.base_tolerance = float(base_tolerance)
         self.kick_probability = _check_weight(kick_probability, "kick_probability")
         self.kick_std = _check_weight(kick_std, "kick_std")
+        self.kick_bound = _check_weight(kick_bound, "kick_bound")
         self.obstacle_distance = (float(obstacle_distance[0]), float(obstacle_distance[1]))
         super().__init__(**kwargs)
 
@@ -84,12 +92,29 @@ class AIAUVStationKeepingEnv(AIAUVReachEnv):
         centre = start.position + dist * self._random_unit()
         return EpisodeSpec(x, start, [(centre, radius)])
 
+    MARGIN_PER_KICK = {"obstacle": 1.6, "actuation_index": 1.2, "joint_limits": 23.0}
+    """Certificate margin per unit ``kick_bound`` [per m/s]: 1.5 x the worst barrier drop
+    that one kick caused along the brake backup (``benchmarks/kick_margins.py``)."""
+
+    @property
+    def disturbance_margins(self) -> dict[str, float]:
+        """Margins per barrier kind that cover one bounded kick ([m], [-], [rad])."""
+        if self.kick_probability == 0 or self.kick_bound == 0:
+            return {}
+        return {k: v * self.kick_bound for k, v in self.MARGIN_PER_KICK.items()}
+
     def _disturb(self, x: np.ndarray) -> np.ndarray:
         if self.np_random.uniform() >= self.kick_probability:
             return x
         out = x.copy()
         n_c = self.model.n_config
-        out[n_c : n_c + 6] += self.kick_std * self.np_random.normal(size=6)
+        kick = np.clip(
+            self.kick_std * self.np_random.normal(size=3), -self.kick_bound, self.kick_bound
+        )
+        # a world-frame translation of the whole vehicle: base linear velocity (base frame)
+        # changes by R^T kick, angular and joint rates stay, so every link moves by it
+        rot = quat_to_rot(x[3:7] / np.linalg.norm(x[3:7]))
+        out[n_c : n_c + 3] += rot.T @ kick
         return out
 
     def _base_error(self) -> float:

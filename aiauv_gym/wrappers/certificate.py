@@ -50,7 +50,7 @@ from aiauv_gym.model.actuation import gram_determinant
 
 _JIT = {"cache": True, "nogil": True}
 
-DEFAULT_BRAKE_RATE = 2.0
+DEFAULT_BRAKE_RATE = 4.0
 """K [1/s] of the brake: kinetic energy decays like exp(-2 K t) while it is unclipped."""
 DEFAULT_TAIL_FACTOR = 2.0
 """Safety factor of the tail bound over its first-order value (``docs/safety.md``)."""
