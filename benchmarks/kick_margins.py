@@ -83,12 +83,14 @@ def main() -> None:
                 for j in range(3):
                     worst[j] = max(worst[j], float(drop[kind == j].max()))
             tested += 1
-        print(
-            f"seed {seed}: states {tested}, worst drop per kind {dict(zip(KINDS, worst.round(4), strict=False))}"
-        )
+        drops = dict(zip(KINDS, worst.round(4), strict=True))
+        print(f"seed {seed}: states {tested}, worst drop per kind {drops}")
     per_unit = worst / b
     print("worst drop per unit kick [per m/s]:", dict(zip(KINDS, per_unit.round(3), strict=False)))
-    print("1.5 x (MARGIN_PER_KICK candidates):", dict(zip(KINDS, (1.5 * per_unit).round(2), strict=False)))
+    print(
+        "1.5 x (MARGIN_PER_KICK candidates):",
+        dict(zip(KINDS, (1.5 * per_unit).round(2), strict=False)),
+    )
 
 
 if __name__ == "__main__":

@@ -92,7 +92,7 @@ class AIAUVStationKeepingEnv(AIAUVReachEnv):
         centre = start.position + dist * self._random_unit()
         return EpisodeSpec(x, start, [(centre, radius)])
 
-    MARGIN_PER_KICK = {"obstacle": 1.6, "actuation_index": 1.2, "joint_limits": 23.0}
+    MARGIN_PER_KICK = {"obstacle": 1.8, "actuation_index": 1.3, "joint_limits": 23.0}
     """Certificate margin per unit ``kick_bound`` [per m/s]: 1.5 x the worst barrier drop
     that one kick caused along the brake backup (``benchmarks/kick_margins.py``)."""
 
