@@ -1,36 +1,124 @@
+import pickle
+
 import gymnasium as gym
 import numpy as np
 import pytest
+from gymnasium.utils.env_checker import check_env
 from gymnasium.vector import SyncVectorEnv
+from gymnasium.wrappers import RescaleAction, TransformAction
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from aiauv_gym.errors import ConfigurationError, NonFiniteError
 from aiauv_gym.registration import register_envs
 from aiauv_gym.wrappers import SafetyFilter
+from aiauv_gym.wrappers.falsifier import attack
 
 register_envs()
-ENV = "aiauv_gym/AIAUVReach-v0"
+REACH = "aiauv_gym/AIAUVReach-v0"
+STATION = "aiauv_gym/AIAUVStationKeeping-v0"
+IDS = (REACH, STATION)
+MODES = ("single", "hierarchical")
 TOL = -1e-6
 
 
-def make(mode="single", **kw):
-    return SafetyFilter(gym.make(ENV, **kw), mode=mode)
+def make(mode="single", env_id=REACH, **kw):
+    return SafetyFilter(gym.make(env_id), mode=mode, **kw)
 
 
-def run(env, policy, seeds, steps):
-    lowest = np.inf
-    for seed in seeds:
+# ------------------------------------------------------------------ safety
+@pytest.mark.parametrize("env_id", IDS)
+@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize(
+    "adversary", ["bang_bang", "alternating", "toward_nearest", "pump", "const_minus"]
+)
+def test_falsifier_subset_finds_no_violation(env_id, mode, adversary):
+    env = make(mode, env_id)
+    res = attack(env, adversary, seeds=[3], steps=25, obstacle_near_start=adversary == "pump")
+    assert res["violations"] == 0, res  # over every model substep
+    assert min(res["min_barrier"].values()) >= TOL
+    if env_id == REACH:  # exact model: a certified candidate always exists
+        assert res["uncertified"] == 0, res
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_the_attacks_are_real_without_the_filter(mode):
+    # the same adversaries cross barriers on the unfiltered env within a few steps
+    res = attack(gym.make(REACH), "toward_nearest", seeds=[3], steps=25)
+    assert res["violations"] > 0
+
+
+def test_hierarchical_reproducer_of_the_review_stays_safe():
+    env = make("hierarchical")
+    env.reset(seed=4)
+    for k in range(7):
+        *_, info = env.step(np.full(15, (-1.0) ** k, np.float32))
+        assert info["min_barrier"] >= TOL and info["safety"]["certified"]
+
+
+def test_certificate_predicts_the_env_bit_for_bit():
+    env = make()
+    env.reset(seed=0)
+    base, rng = env.unwrapped, np.random.default_rng(0)
+    for _ in range(15):
+        x = base.state
+        *_, info = env.step(rng.uniform(-1, 1, 15).astype(np.float32))
+        predicted = env.certifier.predict(x, info["safety"]["applied_input"])
+        assert np.array_equal(predicted, base.state)
+        assert np.array_equal(info["applied_input"], info["safety"]["applied_input"])
+
+
+def test_certificate_barrier_values_are_the_envs():
+    env = make()
+    env.reset(seed=2)
+    base = env.unwrapped
+    vals = env.certifier.barrier_values(base.state)
+    np.testing.assert_allclose(
+        vals, [base.barrier_values[n] for n in base.barrier_names], atol=1e-12
+    )
+
+
+def test_certified_plans_stay_safe_long_after_the_rollout_ends():
+    # the tail bound: from the end of a certified rollout, braking on for 20 s keeps
+    # every barrier >= its margin (here 0), with the plant = the model
+    env = make()
+    base, cert = env.unwrapped, env.certifier
+    rng = np.random.default_rng(5)
+    checked = 0
+    for seed in range(3):
         env.reset(seed=seed)
-        for _ in range(steps):
-            _, _, term, trunc, info = env.step(policy(env))
-            assert not info["input_clipped"], "the env clipped a filtered input"
-            lowest = min(lowest, info["min_barrier"])
-            if term or trunc:
-                break
-    return lowest
+        for k in range(40):
+            *_, info = env.step(np.sign(rng.uniform(-1, 1, 15)).astype(np.float32))
+            if k % 5:
+                continue
+            result = cert.certify(base.state, base.last_input)
+            if not result.ok:
+                continue
+            x, u = base.state, base.last_input
+            for u_k in result.plan:
+                x = base.model.step(x, u_k, base.dt)
+                u = u_k
+            for _ in range(150):
+                u = cert.brake(x, u)
+                for _ in range(4):
+                    x = base.model.step(x, u, base.dt / 4)
+                    assert cert.barrier_values(x).min() >= TOL
+            checked += 1
+    assert checked >= 4
 
 
-def test_safe_action_passes_unchanged():
+def test_brake_respects_the_input_and_rate_box():
+    env = make()
+    env.reset(seed=1)
+    base, rng = env.unwrapped, np.random.default_rng(1)
+    for _ in range(10):
+        env.step(rng.uniform(-1, 1, 15).astype(np.float32))
+        lo, hi = base.input_box()
+        u = env.certifier.brake(base.state, base.last_input)
+        assert np.all(u >= lo) and np.all(u <= hi)
+
+
+# ------------------------------------------------------------- permissive
+def test_safe_actions_pass_unchanged():
     env = make()
     env.reset(seed=0)
     a = np.zeros(15, np.float32)
@@ -38,131 +126,176 @@ def test_safe_action_passes_unchanged():
     for _ in range(3):
         *_, info = env.step(a)
         s = info["safety"]
-        assert not s["intervened"] and s["correction_norm"] <= 1e-9
+        assert not s["intervened"] and s["source"] == "nominal" and s["correction_norm"] == 0.0
         assert np.array_equal(s["applied_input"], s["nominal_input"])
     assert np.array_equal(a, copy)  # never modified in place
 
 
+def test_small_random_actions_pass_while_far_from_every_barrier():
+    # sigma = 0.02 of the range (1 N): unfiltered, such actions cross barriers within
+    # seconds (the joints are light), so the filter must act near the barriers; until
+    # the vehicle gets there, it passes them unchanged
+    env = make()
+    rng = np.random.default_rng(0)
+    for seed in range(3):
+        env.reset(seed=seed)
+        for _ in range(8):
+            *_, info = env.step(np.clip(rng.normal(0, 0.02, 15), -1, 1).astype(np.float32))
+            assert not info["safety"]["intervened"]
+
+
+def test_small_random_actions_violate_without_the_filter():
+    env = gym.make(REACH)
+    rng = np.random.default_rng(0)
+    lowest = np.inf
+    for seed in range(2):
+        env.reset(seed=seed)
+        for _ in range(150):
+            *_, term, _, info = env.step(np.clip(rng.normal(0, 0.02, 15), -1, 1).astype(np.float32))
+            lowest = min(lowest, info["min_barrier"])
+            if term:
+                break
+    assert lowest < 0
+
+
+def test_reference_controller_through_the_filter_succeeds_as_without():
+    from baselines import ReferencePolicy
+
+    for seed in (0, 1):
+        returns, successes = [], []
+        for filtered in (False, True):
+            env = gym.make(REACH, max_episode_steps=300)
+            env = SafetyFilter(env) if filtered else env
+            policy = ReferencePolicy(env, "hierarchical")
+            obs, _ = env.reset(seed=seed)
+            total = 0.0
+            for _ in range(300):
+                obs, r, term, trunc, info = env.step(policy.predict(obs, deterministic=True)[0])
+                total += r
+                if term or trunc:
+                    break
+            returns.append(total)
+            successes.append(info["is_success"])
+        assert successes[0] == successes[1]
+        assert abs(returns[1] - returns[0]) <= 0.05 * abs(returns[0])
+
+
+# ------------------------------------------------------------- the wrapper
 def test_info_fields_and_episode_summary():
-    env = SafetyFilter(gym.make(ENV, max_episode_steps=4))
+    env = SafetyFilter(gym.make(REACH, max_episode_steps=4))
     env.reset(seed=0)
     for _ in range(4):
         *_, trunc, info = env.step(env.action_space.sample())
     s = info["safety"]
     for key in (
         "proposed_action",
+        "nominal_input",
         "applied_action",
+        "applied_input",
         "intervened",
         "correction_norm",
+        "relative_correction",
         "barriers",
+        "min_barrier",
+        "rung",
+        "source",
+        "certified",
+        "certificate_steps",
+        "rollouts",
         "qp_status",
-        "fallback_rung",
-        "solve_time_s",
     ):
         assert key in s
+    assert "filter_time_s" not in s  # wall clock stays out of info by default
     assert set(s["barriers"]) == set(env.unwrapped.barrier_names)
-    assert trunc and info["safety_episode"]["steps"] == 4
-    assert {"intervention_rate", "min_barrier", "violations", "fallbacks"} <= set(
-        info["safety_episode"]
-    )
+    summary = info["safety_episode"]
+    assert trunc and summary["steps"] == 4
+    assert sum(summary["rung_counts"].values()) == 4
+    for key in ("intervention_rate", "mean_relative_correction", "min_barrier", "violations"):
+        assert key in summary
 
 
-SEEDS = range(6)
-STEPS = 100
+@pytest.mark.parametrize("env_id", IDS)
+@pytest.mark.parametrize("mode", MODES)
+def test_check_env_passes_on_the_wrapped_env(env_id, mode):
+    check_env(SafetyFilter(gym.make(env_id).unwrapped, mode=mode), skip_render_check=True)
 
 
-def _toward_obstacle(env, with_joints):
-    """Every input pushes the end-effector into the obstacle (sign of its row)."""
-    row = env.filter_barriers()[0].rows(env.unwrapped.context)[0]
-    a = -np.sign(row.a)
-    if not with_joints:
-        a[7:] = 0.0
-    return a
+def _rollout(env, seed, steps, rng_seed=0):
+    rng = np.random.default_rng(rng_seed)
+    obs, _ = env.reset(seed=seed)
+    out = [obs]
+    for _ in range(steps):
+        obs, *_ = env.step(rng.uniform(-1, 1, 15).astype(np.float32))
+        out.append(obs)
+    return np.array(out)
 
 
-WORST_CASES = {
-    "random": lambda env, k, rng: rng.uniform(-1, 1, 15),
-    "thrust_toward_obstacle": lambda env, k, rng: _toward_obstacle(env, False),
-    "thrust_and_joints_toward_obstacle": lambda env, k, rng: _toward_obstacle(env, True),
-    "joints_held_at_minus_1": lambda env, k, rng: np.r_[np.zeros(7), -np.ones(8)],
-    "joints_held_at_plus_1": lambda env, k, rng: np.r_[np.zeros(7), np.ones(8)],
-    "bang_bang": lambda env, k, rng: rng.choice([-1.0, 1.0], 15),
-    "joints_square_wave": lambda env, k, rng: np.r_[np.zeros(7), np.full(8, (-1) ** (k // 15))],
-}
+@pytest.mark.parametrize("mode", MODES)
+def test_same_seed_same_rollout_on_one_wrapped_env(mode):
+    env = make(mode)
+    first = _rollout(env, 3, 60)
+    second = _rollout(env, 3, 60)
+    assert np.array_equal(first, second)
 
 
-def episodes(env, policy, seeds=SEEDS, steps=STEPS):
-    """Lowest env barrier, steps run, fallbacks; checks the box on every applied input."""
-    lowest, n, fallbacks = np.inf, 0, 0
-    base = env.unwrapped
-    for seed in seeds:
-        rng = np.random.default_rng(seed)
-        env.reset(seed=seed)
-        for k in range(steps):
-            lo, hi = base.input_box()
-            _, _, term, trunc, info = env.step(policy(env, k, rng).astype(np.float32))
-            u = info["safety"]["applied_input"]
-            assert not info["input_clipped"], "the env clipped a filtered input"
-            assert np.all(u >= lo - 1e-9) and np.all(u <= hi + 1e-9), "rate/input box broken"
-            lowest = min(lowest, info["min_barrier"])
-            n += 1
-            fallbacks += info["safety"]["fallback_rung"] > 0
-            if term or trunc:
-                break
-    return lowest, n, fallbacks
-
-
-@pytest.mark.parametrize("case", list(WORST_CASES))
-def test_worst_case_agents_keep_every_barrier_nonnegative(case):
-    lowest, n, _ = episodes(make(), WORST_CASES[case])
-    assert n >= 0.8 * len(SEEDS) * STEPS  # the episodes really ran
-    assert lowest >= TOL, f"{case}: min h = {lowest:.4f}"
-
-
-def test_plain_ecbf_rows_are_selectable_and_lose_invariance_under_the_rate_bound():
-    env = SafetyFilter(gym.make(ENV), barrier_model="ecbf")
-    lowest, _, fallbacks = episodes(env, WORST_CASES["joints_held_at_minus_1"], range(1))
-    assert lowest < 0 and fallbacks > 0  # the failure the rate-aware rows remove
-
-
-def test_bad_barrier_model_raises():
-    with pytest.raises(ConfigurationError):
-        SafetyFilter(gym.make(ENV), barrier_model="cbf")
-
-
-def test_inputs_that_satisfy_every_row_pass_unchanged():
+def test_pickle_mid_episode_continues_bit_for_bit():
     env = make()
-    rng = np.random.default_rng(3)
-    env.reset(seed=3)
-    for _ in range(20):
-        base = env.unwrapped
-        _, first = env.filter_input(base.scale_action(rng.uniform(-1, 1, 15))[1])
-        rows = [r for rs in env.rows(base.context, base.last_input) for r in rs]
-        assert first.rung == 0 and all(r.a @ first.u >= r.b - 1e-7 for r in rows)
-        _, again = env.filter_input(first.u)  # a safe input: satisfies every row
-        np.testing.assert_allclose(again.u, first.u, atol=1e-6)
-        env.step(first.u / base.input_limit)
+    rng = np.random.default_rng(7)
+    env.reset(seed=5)
+    for _ in range(30):
+        env.step(rng.uniform(-1, 1, 15).astype(np.float32))
+    clone = pickle.loads(pickle.dumps(env))
+    for _ in range(200):
+        a = rng.uniform(-1, 1, 15).astype(np.float32)
+        o1, r1, *_ = env.step(a)
+        o2, r2, *_ = clone.step(a)
+        assert np.array_equal(o1, o2) and r1 == r2
+    assert np.array_equal(env.unwrapped.state, clone.unwrapped.state)
 
 
-def test_rate_aware_rows_share_the_ecbf_input_direction():
-    env = make()
-    env.reset(seed=1)
-    for _ in range(5):
-        env.step(np.full(15, 0.5, np.float32))
-    base = env.unwrapped
-    rate_rows = [r for rs in env.rows(base.context, base.last_input) for r in rs]
-    ecbf_rows = [r for b in env.filter_barriers() for r in b.rows(base.context)]
-    for new, old in zip(rate_rows, ecbf_rows, strict=True):
-        assert new.name == old.name
-        np.testing.assert_allclose(new.a, old.a)  # a = J_h M^-1 B for both
+def test_action_wrappers_below_the_filter_are_refused():
+    with pytest.raises(ConfigurationError, match="RescaleAction"):
+        SafetyFilter(RescaleAction(gym.make(REACH), -2.0, 2.0))
+    with pytest.raises(ConfigurationError, match="TransformAction"):
+        SafetyFilter(TransformAction(gym.make(REACH), lambda a: -a, gym.make(REACH).action_space))
+    outside = RescaleAction(SafetyFilter(gym.make(REACH)), -2.0, 2.0)  # the supported order
+    outside.reset(seed=0)
+    *_, info = outside.step(np.full(15, 2.0, np.float32))
+    np.testing.assert_allclose(info["safety"]["proposed_action"], 1.0)
 
 
-def test_obstacle_barrier_has_priority_in_hierarchical_mode():
-    env = make("hierarchical")
+def test_env_must_apply_the_filtered_input():
+    class Swap(gym.Wrapper):  # not an ActionWrapper, but steps with another input
+        def step(self, action):
+            self.env.unwrapped._next_input = None
+            return self.env.step(action)
+
+    env = SafetyFilter(Swap(gym.make(REACH)))
     env.reset(seed=0)
-    *_, info = env.step(np.zeros(15, np.float32))
-    assert info["safety"]["qp_status"] == "solved"
-    assert env._qp.n_levels == 2
+    with pytest.raises(RuntimeError, match="did not apply"):
+        for _ in range(20):
+            env.step(np.ones(15, np.float32))
+
+
+def test_set_next_input_outside_the_box_raises():
+    base = gym.make(REACH).unwrapped
+    base.reset(seed=0)
+    with pytest.raises(ConfigurationError, match="box"):
+        base.set_next_input(np.full(15, 10.0))  # rate bound is 5 per step from rest
+
+
+def test_correction_penalty_is_a_named_reward_term():
+    env = make(correction_penalty=2.0)
+    raw = gym.make(REACH)
+    env.reset(seed=0)
+    raw.reset(seed=0)
+    a = np.ones(15, np.float32)
+    for _ in range(6):
+        _, reward, *_, info = env.step(a)
+        diff = (info["safety"]["applied_input"] - info["safety"]["nominal_input"]) / 50.0
+        term = info["reward_terms"]["filter_correction"]
+        assert term == pytest.approx(-2.0 * diff @ diff)
+        assert reward == pytest.approx(sum(info["reward_terms"].values()))
 
 
 def test_nan_and_inf_actions_raise():
@@ -173,6 +306,36 @@ def test_nan_and_inf_actions_raise():
         a[0] = bad
         with pytest.raises(NonFiniteError):
             env.step(a)
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"mode": "cbf"},
+        {"barrier_model": "cbf"},
+        {"margins": {"obstacles": 0.1}},
+        {"margins": {"obstacle": -0.1}},
+        {"brake_rate": 0.0},
+        {"intervention_tol": 0.0},
+        {"correction_penalty": float("nan")},
+    ],
+)
+def test_bad_configuration_raises(kwargs):
+    with pytest.raises(ConfigurationError):
+        SafetyFilter(gym.make(REACH), **kwargs)
+
+
+def test_station_keeping_kicks_are_bounded_and_covered_by_margins():
+    env = gym.make(STATION, kick_probability=1.0).unwrapped
+    env.reset(seed=0)
+    x = env.state
+    for _ in range(50):
+        kicked = env._disturb(x)
+        world = env.model.link_poses(x[:15])[0][:3, :3] @ (kicked[15:18] - x[15:18])
+        assert np.max(np.abs(world)) <= env.kick_bound + 1e-12
+        assert np.array_equal(kicked[18:], x[18:])  # a pure translation
+    margins = SafetyFilter(env).margins
+    assert all(margins[k] > 0 for k in margins)
 
 
 def test_dummy_vec_env_and_gymnasium_vector_env():
@@ -187,22 +350,11 @@ def test_dummy_vec_env_and_gymnasium_vector_env():
     assert "safety" in info
 
 
-def test_filter_pickles():
-    import pickle
-
-    env = make()
-    env.reset(seed=0)
-    env.step(np.zeros(15, np.float32))
-    clone = pickle.loads(pickle.dumps(env))
-    a = np.full(15, 0.2, np.float32)
-    assert np.array_equal(env.step(a)[0], clone.step(a)[0])
-
-
 def _make_filtered_env():
     from aiauv_gym.registration import register_envs as _register
 
     _register()
-    return SafetyFilter(gym.make(ENV))
+    return SafetyFilter(gym.make(REACH))
 
 
 def test_subproc_vec_env_runs_the_filter_in_worker_processes():

@@ -50,7 +50,7 @@ from aiauv_gym.model.actuation import gram_determinant
 
 _JIT = {"cache": True, "nogil": True}
 
-DEFAULT_BRAKE_RATE = 4.0
+DEFAULT_BRAKE_RATE = 8.0
 """K [1/s] of the brake: kinetic energy decays like exp(-2 K t) while it is unclipped."""
 DEFAULT_TAIL_FACTOR = 2.0
 """Safety factor of the tail bound over its first-order value (``docs/safety.md``)."""
@@ -155,42 +155,69 @@ def brake_input(
 
 
 @njit(**_JIT)
-def tail_rates(
-    x: np.ndarray, pk: tuple, ee_offset: float, m_inv: np.ndarray, jac: np.ndarray, k: int
-) -> np.ndarray:
-    """Per barrier, sup |h_dot| / ||zeta||_M = sqrt(a^T M^-1 a) at x (a = dh/dzeta).
+def tail_holds(
+    x: np.ndarray,
+    pk: tuple,
+    ee_offset: float,
+    m_inv: np.ndarray,
+    jac: np.ndarray,
+    gaps: np.ndarray,
+    k: int,
+    scale: float,
+) -> bool:
+    """Whether every barrier gap ``h_i - margin_i`` exceeds ``scale * q_i``.
 
-    Obstacles use the whole end-effector position Jacobian (any direction to the
-    centre): sqrt(tr(J_p M^-1 J_p^T)). Shape (k + 1 + 2n,).
+    ``q_i = sqrt(a_i^T M^-1 a_i)`` bounds ``|h_dot_i| / ||zeta||_M`` at x (``a_i`` =
+    dh_i/dzeta); obstacles use the whole end-effector position Jacobian (any direction
+    to the centre): ``sqrt(tr(J_p M^-1 J_p^T))``. Cheapest checks first: joints,
+    obstacles, then the actuation index (its gradient costs a 14 x 14 eigensolve).
     """
     n = pk[1].shape[0]
     nd = 6 + n
-    out = np.empty(k + 1 + 2 * n)
-    head = jac[n]
-    # end-effector body Jacobian (linear rows) = head's, shifted by the tool offset
-    jp = np.empty((3, nd))
-    for c in range(nd):
-        jp[0, c] = head[0, c]
-        jp[1, c] = head[1, c] + ee_offset * head[5, c]
-        jp[2, c] = head[2, c] - ee_offset * head[4, c]
-    tr = 0.0
-    for r in range(3):
-        row = jp[r]
-        tr += row @ (m_inv @ row)
-    for i in range(k):
-        out[i] = math.sqrt(max(tr, 0.0))
+    for j in range(n):
+        q = scale * math.sqrt(max(m_inv[6 + j, 6 + j], 0.0))
+        if gaps[k + 1 + j] < q or gaps[k + 1 + n + j] < q:
+            return False
+    if k > 0:
+        head = jac[n]
+        # end-effector body Jacobian (linear rows): the head's, shifted by the tool offset
+        jp = np.empty((3, nd))
+        for c in range(nd):
+            jp[0, c] = head[0, c]
+            jp[1, c] = head[1, c] + ee_offset * head[5, c]
+            jp[2, c] = head[2, c] - ee_offset * head[4, c]
+        tr = 0.0
+        for r in range(3):
+            row = jp[r]
+            tr += row @ (m_inv @ row)
+        q = scale * math.sqrt(max(tr, 0.0))
+        for i in range(k):
+            if gaps[i] < q:
+                return False
     bm, dbm, _ = act.thruster_columns(pk, x[7 : 7 + n], False)
     _, grad = act._adjugate_gradient(bm, dbm)
     g2 = 0.0
     for i in range(n):
         for j in range(n):
             g2 += grad[i] * m_inv[6 + i, 6 + j] * grad[j]
-    out[k] = math.sqrt(max(g2, 0.0))
-    for j in range(n):
-        q = math.sqrt(max(m_inv[6 + j, 6 + j], 0.0))
-        out[k + 1 + j] = q
-        out[k + 1 + n + j] = q
-    return out
+    return gaps[k] >= scale * math.sqrt(max(g2, 0.0))
+
+
+@njit(**_JIT)
+def substep(x: np.ndarray, u: np.ndarray, h: float, method: int, pk: tuple) -> np.ndarray:
+    """One model substep of length h, the env's scheme (0 RK4, 1 BS3)."""
+    if method == 0:
+        return integ.rk4_step(x, u, h, pk)
+    return integ.bs3_step(x, u, h, pk)
+
+
+@njit(**_JIT)
+def predict(x: np.ndarray, u: np.ndarray, dt: float, n_sub: int, method: int, pk: tuple):
+    """The state after one control period, by the rollout's own stepping code."""
+    h = dt / n_sub
+    for _ in range(n_sub):
+        x = substep(x, u, h, method, pk)
+    return x
 
 
 @njit(**_JIT)
@@ -227,16 +254,14 @@ def rollout(
     k = centers.shape[0]
     h = dt / n_sub
     vals = np.empty(nb)
+    gaps = np.empty(nb)
     x = x0.copy()
     u = u0.copy()
     lowest = np.inf
     for step in range(max_steps):
         plan[step, :] = u
         for _ in range(n_sub):
-            if method == 0:
-                x = integ.rk4_step(x, u, h, pk)
-            else:
-                x = integ.bs3_step(x, u, h, pk)
+            x = substep(x, u, h, method, pk)
             for i in range(x.shape[0]):
                 if not math.isfinite(x[i]):
                     return 3, lowest, step + 1
@@ -249,14 +274,10 @@ def rollout(
                 return 1, lowest, step + 1
         u_next, unclipped, m_inv, jac, energy = brake_input(x, pk, gain, u, du_max, u_max)
         if unclipped:
-            speed = math.sqrt(2.0 * max(energy, 0.0))
-            rates = tail_rates(x, pk, ee_offset, m_inv, jac, k)
-            done = True
+            scale = tail_factor * math.sqrt(2.0 * max(energy, 0.0)) / gain
             for i in range(nb):
-                if vals[i] - margins[i] < tail_factor * rates[i] * speed / gain:
-                    done = False
-                    break
-            if done:
+                gaps[i] = vals[i] - margins[i]
+            if tail_holds(x, pk, ee_offset, m_inv, jac, gaps, k, scale):
                 return 0, lowest, step + 1
         u = u_next
     return 2, lowest, max_steps
@@ -342,6 +363,13 @@ class BackupCertifier:
         )
         return Certificate(
             code == 0, float(lowest), int(steps), _REASONS[code], self._plan[:steps].copy()
+        )
+
+    def predict(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """The state one control period after x with u, as the rollout predicts it."""
+        u = np.ascontiguousarray(u, dtype=np.float64)
+        return predict(
+            np.array(x, dtype=np.float64), u, self._dt, self._n_sub, self._method, self._pk
         )
 
     def brake(self, x: np.ndarray, u_prev: np.ndarray) -> np.ndarray:

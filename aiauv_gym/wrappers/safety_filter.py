@@ -94,7 +94,7 @@ DEFAULT_TIGHTENING = {"obstacle": 0.02, "actuation_index": 0.02, "joint_limits":
 MARGIN_KINDS = ("obstacle", "actuation_index", "joint_limits")
 
 
-class SafetyFilter(gym.Wrapper):
+class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """Apply the agent's input when it is certified safe, else the nearest certified one.
 
     Args:
@@ -147,7 +147,24 @@ class SafetyFilter(gym.Wrapper):
         correction_penalty: float = 0.0,
         record_timing: bool = False,
     ) -> None:
-        super().__init__(env)
+        gym.utils.RecordConstructorArgs.__init__(
+            self,
+            mode=mode,
+            weights=weights,
+            intervention_tol=intervention_tol,
+            backend=backend,
+            tightening=tightening,
+            gains=gains,
+            barrier_model=barrier_model,
+            poles=poles,
+            margins=margins,
+            brake_rate=brake_rate,
+            tail_factor=tail_factor,
+            max_rollout_steps=max_rollout_steps,
+            correction_penalty=correction_penalty,
+            record_timing=record_timing,
+        )
+        gym.Wrapper.__init__(self, env)
         base = env.unwrapped
         for attr in ("obstacles", "context", "scale_action", "set_next_input", "du_max"):
             if not hasattr(base, attr):

@@ -1,0 +1,97 @@
+"""How much does the safety filter change safe behaviour? (minimal intervention)
+
+For the reference QP controller, small random actions (sigma = 0.02 of the range) and
+full random actions, on the same seeded episodes with and without the filter:
+success, return, intervention rate (a step whose input changes by more than 1e-3 of
+the input limit), mean relative correction and the rungs used.
+
+    python benchmarks/filter_permissiveness.py --seeds 10 --steps 600
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+from tqdm import tqdm
+
+import aiauv_gym  # noqa: F401  (registers the ids)
+from aiauv_gym.wrappers import SafetyFilter
+from baselines import ReferencePolicy
+
+
+def run(env_id: str, policy: str, filtered: bool, mode: str, seed: int, steps: int) -> dict:
+    env = gym.make(env_id, max_episode_steps=steps)
+    if filtered:
+        env = SafetyFilter(env, mode=mode)
+    ref = ReferencePolicy(env, "hierarchical") if policy == "reference" else None
+    rng = np.random.default_rng(1000 + seed)
+    obs, info = env.reset(seed=seed)
+    total, success, lowest = 0.0, False, np.inf
+    for _ in range(steps):
+        if ref is not None:
+            action, _ = ref.predict(obs, deterministic=True)
+        elif policy == "small_random":
+            action = np.clip(rng.normal(0.0, 0.02, 15), -1, 1)
+        else:
+            action = rng.uniform(-1.0, 1.0, 15)
+        obs, reward, term, trunc, info = env.step(np.asarray(action, np.float32))
+        total += float(reward)
+        success = bool(info["is_success"])
+        lowest = min(lowest, info["min_barrier"])
+        if term or trunc:
+            break
+    out = {"return": total, "success": success, "min_barrier": lowest}
+    if filtered:
+        out.update(info["safety_episode"])
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--env", default="aiauv_gym/AIAUVReach-v0")
+    parser.add_argument("--seeds", type=int, default=10)
+    parser.add_argument("--steps", type=int, default=600)
+    parser.add_argument("--mode", default="single")
+    parser.add_argument("--policies", nargs="*", default=["reference", "small_random", "random"])
+    parser.add_argument("--out", type=Path, default=Path("runs/permissiveness.json"))
+    args = parser.parse_args()
+    results = {}
+    t0 = time.perf_counter()
+    for policy in args.policies:
+        for filtered in (False, True):
+            rows = [
+                run(args.env, policy, filtered, args.mode, s, args.steps)
+                for s in tqdm(range(args.seeds), desc=f"{policy} filter={filtered}")
+            ]
+            agg = {
+                "success_rate": float(np.mean([r["success"] for r in rows])),
+                "mean_return": float(np.mean([r["return"] for r in rows])),
+                "min_barrier": float(min(r["min_barrier"] for r in rows)),
+            }
+            if filtered:
+                steps = sum(r["steps"] for r in rows)
+                agg["intervention_rate"] = sum(r["interventions"] for r in rows) / steps
+                agg["mean_relative_correction"] = float(
+                    np.mean([r["mean_relative_correction"] for r in rows])
+                )
+                agg["uncertified_steps"] = sum(r["uncertified_steps"] for r in rows)
+                rungs: dict[str, int] = {}
+                for r in rows:
+                    for k, v in r["rung_counts"].items():
+                        rungs[k] = rungs.get(k, 0) + v
+                agg["rung_counts"] = rungs
+            results[f"{policy}|{'filter' if filtered else 'raw'}"] = agg
+            print(policy, "filter" if filtered else "raw", json.dumps(agg))
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    meta = {"env": args.env, "seeds": args.seeds, "steps": args.steps, "mode": args.mode}
+    meta["wall_s"] = time.perf_counter() - t0
+    args.out.write_text(json.dumps({"meta": meta, "results": results}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
