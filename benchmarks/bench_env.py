@@ -1,5 +1,9 @@
 """Steps per second of the raw env, env + safety filter, env + reference controller.
 
+The filter is timed with random, small random (sigma 0.02) and zero actions; its
+certificate (the brake rollouts) is timed separately: rollouts per step and the
+time per rollout and per step.
+
 Run: ``python benchmarks/bench_env.py [--steps 2000] [--blocks 10]``. All three are
 timed in one run, one process (one core): random actions for the raw env and the
 filter (worst case: the filter's QP is active most of the time), the hierarchical
@@ -58,8 +62,28 @@ def main() -> None:
     def random_action(obs, rng, start):
         return rng.uniform(-1, 1, 15).astype(np.float32)
 
+    def small_action(obs, rng, start):
+        return np.clip(rng.normal(0.0, 0.02, 15), -1, 1).astype(np.float32)
+
+    def zero_action(obs, rng, start):
+        return np.zeros(15, np.float32)
+
     raw = gym.make(ENV).unwrapped
     filtered = SafetyFilter(gym.make(ENV).unwrapped)
+    small = SafetyFilter(gym.make(ENV).unwrapped)
+    zero = SafetyFilter(gym.make(ENV).unwrapped)
+    cert_time = {"random": [0.0, 0], "small": [0.0, 0], "zero": [0.0, 0]}
+    for key, f in (("random", filtered), ("small", small), ("zero", zero)):
+        inner = f.certifier.certify
+
+        def timed(x, u, inner=inner, acc=cert_time[key]):
+            t0 = time.perf_counter()
+            out = inner(x, u)
+            acc[0] += time.perf_counter() - t0
+            acc[1] += 1
+            return out
+
+        f.certifier.certify = timed
     ref_env = gym.make(ENV).unwrapped
     ref = ReferencePolicy(ref_env)
 
@@ -69,11 +93,15 @@ def main() -> None:
     runners = {
         "raw env (random actions)": Runner(raw, random_action),
         "env + SafetyFilter (random actions)": Runner(filtered, random_action),
+        "env + SafetyFilter (small random actions)": Runner(small, small_action),
+        "env + SafetyFilter (zero actions)": Runner(zero, zero_action),
         "env + reference controller (hierarchical)": Runner(ref_env, ref_action),
     }
     for r in runners.values():
         r.block(50)  # warm-up (numba, solvers)
         r.rates.clear()
+    for acc in cert_time.values():
+        acc[:] = [0.0, 0]
     per_block = max(args.steps // args.blocks, 1)
     for _ in range(args.blocks):
         for r in runners.values():
@@ -90,6 +118,14 @@ def main() -> None:
     base = results["raw env (random actions)"]
     for name, rate in results.items():
         print(f"| {name} | {rate:.0f} | {targets.get(name, '-')} | {rate / base:.2f} |")
+    print("\n| filter actions | rollouts per step | ms per rollout | certificate ms per step |")
+    print("|---|---|---|---|")
+    steps = args.blocks * per_block
+    for key, (total, count) in cert_time.items():
+        print(
+            f"| {key} | {count / steps:.2f} | {1e3 * total / max(count, 1):.3f} | "
+            f"{1e3 * total / steps:.3f} |"
+        )
 
 
 if __name__ == "__main__":

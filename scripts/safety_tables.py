@@ -1,0 +1,126 @@
+r"""Write the measured tables of ``docs/safety.md`` from fresh benchmark runs.
+
+    python benchmarks/falsify_filter.py --seeds 5 --steps 300 --out runs/falsify
+    python benchmarks/filter_permissiveness.py --seeds 10 --steps 600 --out runs/permissiveness.json
+    python scripts/safety_tables.py --falsify runs/falsify/falsify.json \
+        --permissiveness runs/permissiveness.json
+
+Each table replaces the block between ``<!-- NAME:begin -->`` and ``<!-- NAME:end -->``
+in the document, so no number there is copied by hand.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+from pathlib import Path
+
+KINDS = ("obstacle", "actuation_index", "joint_limits")
+
+
+def falsify_table(data: dict) -> str:
+    """Markdown summary of a ``falsify.json``: per env and mode, then per adversary."""
+    runs, summary = data["runs"], data["summary"]
+    groups: dict[tuple[str, str], list[dict]] = {}
+    for r in runs:
+        groups.setdefault((r["env"], r["mode"]), []).append(r)
+    lines = [
+        "| env | filter mode | runs | steps | min h obstacle [m] | min h actuation index | "
+        "min h joint limits [rad] | violating steps | uncertified steps |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for (env, mode), rows in groups.items():
+        low = {k: min(r["min_barrier"][k] for r in rows) for k in KINDS}
+        lines.append(
+            f"| {env} | {mode} | {len(rows)} | {sum(r['steps'] for r in rows)} | "
+            f"{low['obstacle']:+.4f} | {low['actuation_index']:+.4f} | "
+            f"{low['joint_limits']:+.4f} | {sum(r['violations'] for r in rows)} | "
+            f"{sum(r['uncertified'] for r in rows)} |"
+        )
+    shooting = [r for r in runs if r["adversary"] == "shooting" and r["mode"] != "none"]
+    lines.append("")
+    lines.append(
+        f"Filtered: **{summary['filtered_steps']} adversarial steps, "
+        f"{summary['filtered_violations']} violating** (h < -1e-6 at any model substep), "
+        f"{summary['filtered_uncertified']} uncertified; lowest barrier per kind "
+        + ", ".join(f"{k} {v:+.2e}" for k, v in summary["lowest_filtered"].items())
+        + f". Wall time {summary['wall_s'] / 60:.0f} min."
+    )
+    if shooting:
+        lines.append(
+            "The optimisation-based (shooting / cross-entropy) attack, best over its runs: "
+            + ", ".join(
+                f"{r['env']} {r['mode']} {min(r['min_barrier'].values()):+.2e}" for r in shooting
+            )
+            + "."
+        )
+    lines.append("")
+    lines.append("Per adversary (filtered runs, both obstacle placements, lowest h of any kind):")
+    lines.append("")
+    advs = sorted({r["adversary"] for r in runs})
+    header = "| adversary | " + " | ".join(f"{e} {m}" for e, m in groups) + " |"
+    lines += [header, "|---" * (len(groups) + 1) + "|"]
+    for adv in advs:
+        cells = []
+        for key in groups:
+            rows = [r for r in groups[key] if r["adversary"] == adv]
+            if not rows:
+                cells.append("-")
+                continue
+            low = min(min(r["min_barrier"].values()) for r in rows)
+            viol = sum(r["violations"] for r in rows)
+            cells.append(f"{low:+.4f}" + (f" ({viol} viol.)" if viol else ""))
+        lines.append(f"| {adv} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def permissiveness_table(data: dict) -> str:
+    """Markdown table of a permissiveness run."""
+    meta, res = data["meta"], data["results"]
+    lines = [
+        f"{meta['env']}, {meta['seeds']} seeded episodes of {meta['steps']} steps, "
+        f"filter mode `{meta['mode']}`:",
+        "",
+        "| policy | filter | success | mean return | min barrier | intervention rate | "
+        "mean relative correction | uncertified steps | rungs |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for key, agg in res.items():
+        policy, filt = key.split("|")
+        rungs = ", ".join(f"{k} {v}" for k, v in agg.get("rung_counts", {}).items() if v)
+        lines.append(
+            f"| {policy} | {filt} | {agg['success_rate']:.2f} | {agg['mean_return']:.1f} | "
+            f"{agg['min_barrier']:+.4f} | {agg.get('intervention_rate', 0.0):.3f} | "
+            f"{agg.get('mean_relative_correction', 0.0):.4f} | "
+            f"{agg.get('uncertified_steps', '-')} | {rungs or '-'} |"
+        )
+    return "\n".join(lines)
+
+
+def replace_block(text: str, name: str, body: str) -> str:
+    """Replace the marked block ``name`` of ``text`` by ``body``."""
+    pattern = re.compile(rf"(<!-- {name}:begin -->\n).*?(<!-- {name}:end -->)", re.S)
+    if not pattern.search(text):
+        raise SystemExit(f"no <!-- {name}:begin/end --> block in the document")
+    return pattern.sub(lambda m: m.group(1) + body + "\n" + m.group(2), text)
+
+
+def main() -> None:
+    """Parse the arguments and rewrite the document."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--falsify", type=Path)
+    parser.add_argument("--permissiveness", type=Path)
+    parser.add_argument("--doc", type=Path, default=Path("docs/safety.md"))
+    args = parser.parse_args()
+    text = args.doc.read_text()
+    if args.falsify:
+        text = replace_block(text, "falsifier", falsify_table(json.loads(args.falsify.read_text())))
+    if args.permissiveness:
+        perm = json.loads(args.permissiveness.read_text())
+        text = replace_block(text, "permissiveness", permissiveness_table(perm))
+    args.doc.write_text(text)
+
+
+if __name__ == "__main__":
+    main()
