@@ -36,8 +36,9 @@ def test_falsifier_subset_finds_no_violation(env_id, mode, adversary):
     res = attack(env, adversary, seeds=[3], steps=25, obstacle_near_start=adversary == "pump")
     assert res["violations"] == 0, res  # over every model substep
     assert min(res["min_barrier"].values()) >= TOL
-    if env_id == REACH:  # exact model: a certified candidate always exists
-        assert res["uncertified"] == 0, res
+    assert res["uncertified"] == 0, res  # a certified candidate (or recovery) always exists
+    if env_id == REACH:  # exact model, no margins to recover
+        assert res["rung_counts"].get("recovery", 0) == 0, res
 
 
 @pytest.mark.parametrize("mode", MODES)

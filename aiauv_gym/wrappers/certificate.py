@@ -339,8 +339,21 @@ class BackupCertifier:
             ]
         )
 
-    def certify(self, x: np.ndarray, u: np.ndarray) -> Certificate:
-        """Certify input ``u`` (already inside the env's box) at state ``x``."""
+    @property
+    def margins(self) -> np.ndarray:
+        """The margin of every barrier, in the env's barrier order. Shape (k + 1 + 2n,)."""
+        return self._margins.copy()
+
+    def certify(
+        self, x: np.ndarray, u: np.ndarray, margins: np.ndarray | None = None
+    ) -> Certificate:
+        """Certify input ``u`` (already inside the env's box) at state ``x``.
+
+        Args:
+            x: State. Shape (29,).
+            u: Candidate input [N, N m]. Shape (15,).
+            margins: Per-barrier margins for this call (default :attr:`margins`).
+        """
         code, lowest, steps = rollout(
             x,
             np.ascontiguousarray(u, dtype=np.float64),
@@ -353,7 +366,7 @@ class BackupCertifier:
             self._clear,
             self._sigma_min,
             self._limits,
-            self._margins,
+            self._margins if margins is None else np.ascontiguousarray(margins, dtype=np.float64),
             self.brake_rate,
             self.tail_factor,
             self._du_max,

@@ -14,14 +14,18 @@ rung  source          candidate
                       rows of a CBF-QP (``mode``, ``barrier_model``, ``tightening``)
 2     ``blend``       halfway between the projection (or :math:`u_{rl}`) and the brake
 3     ``brake``       the brake backup input :math:`B^+(-K M \zeta)`, clipped to the box
-4     ``uncertified`` the brake, although its certificate failed (only reachable when
+4     ``recovery``    the brake, certified with zero margins only (after a disturbance
+                      ate into the margins: safe unless another disturbance comes first)
+5     ``uncertified`` the brake, although its certificate failed (only reachable when
                       the plant leaves the model: a disturbance beyond the margins,
                       model mismatch); counted and flagged ``certified = False``
 ====  ==============  ==============================================================
 
 A candidate is certified when the model, integrated exactly as the env integrates
 it, keeps every barrier of the env (obstacles, actuation index, joint limits) at or
-above its margin at every substep of one control period with the candidate and
+above its margin (``margins``, zero on Reach; after a disturbance pushed a barrier
+into its margin band, at or above a floor of 90 % of its value that rises back with
+it) at every substep of one control period with the candidate and
 then of the brake until the tail bound shows the vehicle comes to rest inside the
 safe set. The env's input and rate box hold for every input of the rollout, so the
 held input is part of the certified state.
@@ -87,7 +91,7 @@ from aiauv_gym.wrappers.certificate import (
 
 MODES = ("single", "hierarchical")
 BARRIER_MODELS = ("rate_aware", "ecbf")
-SOURCES = ("nominal", "projection", "blend", "brake", "uncertified")
+SOURCES = ("nominal", "projection", "blend", "brake", "recovery", "uncertified")
 """What was applied, by rung (module docstring)."""
 DEFAULT_TIGHTENING = {"obstacle": 0.02, "actuation_index": 0.02, "joint_limits": 0.05}
 """Margins of the projection stage's barriers: [m], [-], [rad] (candidates only)."""
@@ -204,6 +208,7 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
             base, self.margins, float(brake_rate), float(tail_factor), int(max_rollout_steps)
         )
         self.last_filter_time_s = 0.0
+        self._floor: np.ndarray | None = None
         self._barriers: list[Barrier] = []
         self._barrier_key: object = None
         self._reset_summary()
@@ -227,6 +232,7 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
         obs, info = self.env.reset(**kwargs)
         base = self.env.unwrapped
         self.certifier.set_obstacles(base.obstacles, base.obstacle_margin)
+        self._floor = None
         start = self.certifier.certify(
             base.state, self.certifier.brake(base.state, base.last_input)
         )
@@ -299,8 +305,9 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
         base = self.env.unwrapped
         x, u_prev = base.state, base.last_input
         cert = self.certifier
+        margins = self._margin_floor(cert.barrier_values(x))
         rollouts = 1
-        result = cert.certify(x, u_rl)
+        result = cert.certify(x, u_rl, margins)
         qp_status = None
         if result.ok:
             return self._decision(u_rl, 0, result, rollouts, qp_status)
@@ -310,17 +317,39 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
         if projection is not None:
             anchor = projection
             rollouts += 1
-            result = cert.certify(x, projection)
+            result = cert.certify(x, projection, margins)
             if result.ok:
                 return self._decision(projection, 1, result, rollouts, qp_status)
         blend = 0.5 * (anchor + brake)
         rollouts += 1
-        result = cert.certify(x, blend)
+        result = cert.certify(x, blend, margins)
         if result.ok:
             return self._decision(blend, 2, result, rollouts, qp_status)
         rollouts += 1
-        result = cert.certify(x, brake)
-        return self._decision(brake, 3 if result.ok else 4, result, rollouts, qp_status)
+        result = cert.certify(x, brake, margins)
+        if result.ok:
+            return self._decision(brake, 3, result, rollouts, qp_status)
+        if np.any(margins > 0):
+            rollouts += 1
+            result = cert.certify(x, brake, np.zeros_like(margins))
+            if result.ok:  # safe unless another disturbance comes first
+                return self._decision(brake, 4, result, rollouts, qp_status)
+        return self._decision(brake, 5, result, rollouts, qp_status)
+
+    def _margin_floor(self, h: np.ndarray) -> np.ndarray:
+        """The margins of this step: the full ones, or a floor below them after a kick.
+
+        Where a disturbance pushed a barrier below its floor, the floor drops to 90 % of
+        the barrier's value; it then rises with the barrier (to 90 % of it) back up to
+        the full margin. Never below zero; with no disturbance it stays at the margins.
+        """
+        full = self.certifier.margins
+        if self._floor is None or self._floor.shape != full.shape:
+            self._floor = full.copy()
+        target = 0.9 * np.maximum(h, 0.0)
+        floor = np.where(h >= self._floor, np.maximum(self._floor, target), target)
+        self._floor = np.minimum(full, floor)
+        return self._floor
 
     @staticmethod
     def _decision(u, rung: int, result, rollouts: int, qp_status) -> dict[str, Any]:
