@@ -23,8 +23,28 @@ V_i = J_i zeta and c_i = dJ_i/dt zeta,
 
 and M zeta_dot = B u - n is solved by an LU factorisation.
 
+**Ocean current.** A world-frame current velocity v_c (irrotational, constant over
+a call) enters through the relative twist of every link,
+V_r,i = V_i - V_c,i with V_c,i = (R_i^T v_c, 0): the rigid-body terms keep the
+absolute twist, the added mass, its Kirchhoff (Coriolis) terms and the damping use
+the relative one (Fossen, Handbook of Marine Craft Hydrodynamics and Motion Control,
+2011, Sec. 10.3),
+
+.. math::
+    M_{R,i}\dot V_i - W_{R,i}(V_i)V_i + M_{A,i}\dot V_{r,i} - W_{A,i}(V_{r,i})V_{r,i}
+    + D_i(V_{r,i})V_{r,i} + g_i,
+    \qquad \dot V_{c,i} = (v_{c,i}\times\omega_i, 0).
+
+Summed, the link momentum is (p, h) = M_i V_i - M_A,i V_c,i and the Kirchhoff
+terms become [omega x p; v x p - v_c x p_A + omega x h] with p_A the linear part of
+M_A,i V_r,i. A constant current is a Galilean change of frame: the motion relative
+to the water obeys the current-free equations exactly (tested). At zero current the
+kernels take the current-free code path, so results are bit for bit those without
+a current.
+
 The parameters travel to the kernels as one tuple ``pk`` built by
-:func:`pack_params`.
+:func:`pack_params`; the current is its last entry ``pk[CURRENT]``, a (3,) array
+that :meth:`aiauv_gym.model.AIAUV.set_current` writes in place.
 """
 
 from __future__ import annotations
@@ -40,16 +60,24 @@ _JIT = {"cache": True, "nogil": True}
 #: Gravity direction in the NWU world frame (z up).
 GRAVITY_DIRECTION = np.array([0.0, 0.0, -1.0])
 
+ADDED_MASS = 9
+"""Index in ``pk`` of the per-link added-mass matrices M_A,i (L, 6, 6)."""
+CURRENT = 10
+"""Index in ``pk`` of the world-frame current velocity v_c [m/s] (3,)."""
+
 
 def pack_params(params: VehicleParams) -> tuple:
     """Flatten :class:`VehicleParams` into the array tuple the kernels take.
 
-    Returns ``(lengths, axes, Mi, d_lin, d_quad, f_coef, m_coef, thr_link, thr_wrench)``:
+    Returns ``(lengths, axes, Mi, d_lin, d_quad, f_coef, m_coef, thr_link, thr_wrench,
+    M_A, current)``:
     per-link spatial inertia about the link origin (L, 6, 6), linear and quadratic
     damping (L, 6), restoring coefficients ``f_coef = (rho V - m) g`` (L,) and
     ``m_coef = rho V g r_b - m g r_g`` (L, 3) so that
     ``g_i = (f_coef gamma_i, m_coef x gamma_i)`` with gamma_i the gravity direction
-    in link i (4.64)-(4.65), and the thruster links (p,) and unit wrenches (p, 6).
+    in link i (4.64)-(4.65), the thruster links (p,) and unit wrenches (p, 6)
+    (scaled by the thruster gains), the added-mass part M_A,i of Mi (L, 6, 6) and the
+    world-frame current velocity (3,), zero here.
     """
     n_links = params.n_links
     if params.restoring:
@@ -72,6 +100,8 @@ def pack_params(params: VehicleParams) -> tuple:
         np.ascontiguousarray(m_coef, dtype=np.float64),
         np.ascontiguousarray(params.thruster_links, dtype=np.int64),
         np.ascontiguousarray(params.thruster_wrenches),
+        np.ascontiguousarray(params.added_mass_matrices),
+        np.zeros(3),
     )
 
 
@@ -170,6 +200,78 @@ def link_bias_wrench(
 
 
 @njit(**_JIT)
+def current_in_links(rel_rots: np.ndarray, quat: np.ndarray, current: np.ndarray) -> np.ndarray:
+    """Current velocity v_c,i = R_{n,i}^T v_c in every link frame [m/s]. Shape (L, 3)."""
+    rb = kin.quat_to_rot(quat)
+    c_base = np.empty(3)
+    for r in range(3):
+        c_base[r] = rb[0, r] * current[0] + rb[1, r] * current[1] + rb[2, r] * current[2]
+    n_links = rel_rots.shape[0]
+    out = np.empty((n_links, 3))
+    for i in range(n_links):
+        for r in range(3):
+            out[i, r] = (
+                rel_rots[i, 0, r] * c_base[0]
+                + rel_rots[i, 1, r] * c_base[1]
+                + rel_rots[i, 2, r] * c_base[2]
+            )
+    return out
+
+
+@njit(**_JIT)
+def link_bias_wrench_current(
+    mi: np.ndarray,
+    ma: np.ndarray,
+    dlin: np.ndarray,
+    dquad: np.ndarray,
+    twist: np.ndarray,
+    acc: np.ndarray,
+    vc: np.ndarray,
+) -> np.ndarray:
+    """:func:`link_bias_wrench` in a current ``vc`` (link frame, [m/s]). Shape (6,).
+
+    Rigid-body terms in the absolute twist V, added mass, its Kirchhoff terms and the
+    damping in the relative twist V_r = V - (vc, 0); includes -M_A dV_c/dt with
+    dV_c/dt = (vc x omega, 0) (irrotational current, constant in the world frame).
+    """
+    w0, w1, w2 = twist[3], twist[4], twist[5]
+    # dV_c/dt in the link frame: d(R^T v_c)/dt = -omega x (R^T v_c) = vc x omega
+    dc0 = vc[1] * w2 - vc[2] * w1
+    dc1 = vc[2] * w0 - vc[0] * w2
+    dc2 = vc[0] * w1 - vc[1] * w0
+    mom = np.empty(6)
+    out = np.empty(6)
+    pa = np.empty(3)
+    for r in range(6):
+        m_acc = 0.0
+        o_acc = 0.0
+        a_cur = ma[r, 0] * vc[0] + ma[r, 1] * vc[1] + ma[r, 2] * vc[2]
+        for c in range(6):
+            m_acc += mi[r, c] * twist[c]
+            o_acc += mi[r, c] * acc[c]
+        mom[r] = m_acc - a_cur  # M_R V + M_A V_r
+        out[r] = o_acc - (ma[r, 0] * dc0 + ma[r, 1] * dc1 + ma[r, 2] * dc2)
+        if r < 3:
+            a_twist = 0.0
+            for c in range(6):
+                a_twist += ma[r, c] * twist[c]
+            pa[r] = a_twist - a_cur  # linear part of M_A V_r
+    v0, v1, v2 = twist[0], twist[1], twist[2]
+    p0, p1, p2, h0, h1, h2 = mom[0], mom[1], mom[2], mom[3], mom[4], mom[5]
+    c0, c1, c2 = vc[0], vc[1], vc[2]
+    out[0] += w1 * p2 - w2 * p1
+    out[1] += w2 * p0 - w0 * p2
+    out[2] += w0 * p1 - w1 * p0
+    out[3] += v1 * p2 - v2 * p1 + w1 * h2 - w2 * h1 - (c1 * pa[2] - c2 * pa[1])
+    out[4] += v2 * p0 - v0 * p2 + w2 * h0 - w0 * h2 - (c2 * pa[0] - c0 * pa[2])
+    out[5] += v0 * p1 - v1 * p0 + w0 * h1 - w1 * h0 - (c0 * pa[1] - c1 * pa[0])
+    for r in range(6):
+        vr = twist[r] - vc[r] if r < 3 else twist[r]
+        out[r] += (dlin[r] + dquad[r] * abs(vr)) * vr
+    return out
+
+
+@njit(**_JIT)
 def _unit_quat(q: np.ndarray) -> np.ndarray:
     return q / np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
 
@@ -192,6 +294,15 @@ def generalized_terms(x: np.ndarray, pk: tuple):
     bias = np.zeros(nd)
     rel = kin.relative_rotations(rots)
     gam = gravity_in_links(rel, quat)
+    cur = pk[CURRENT]
+    if cur[0] != 0.0 or cur[1] != 0.0 or cur[2] != 0.0:
+        vc = current_in_links(rel, quat, cur)
+        ma = pk[ADDED_MASS]
+        for i in range(n + 1):
+            w = link_bias_wrench_current(mi[i], ma[i], dlin[i], dquad[i], twist[i], acc[i], vc[i])
+            w += restoring_wrench(f_coef[i], m_coef[i], gam[i])
+            _add_jt_wrench(jac[i], w, bias, min(6 + i, nd))
+        return mass_matrix(jac, mi), bias, jac, rots
     for i in range(n + 1):
         w = link_bias_wrench(mi[i], dlin[i], dquad[i], twist[i], acc[i])
         w += restoring_wrench(f_coef[i], m_coef[i], gam[i])

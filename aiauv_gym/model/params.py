@@ -14,6 +14,7 @@ are computed from the primary parameters, never typed in.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -61,6 +62,8 @@ class VehicleParams:
         damping: Include hydrodynamic damping D(theta, zeta).
         restoring: Include gravity and buoyancy g(xi).
         input_limit: Symmetric bound |u| <= input_limit on every input [N] / [N m].
+        thruster_gains: Actual thrust per commanded N of each thruster (model mismatch:
+            1 nominal, 0 a failed thruster); ``None`` means all 1. Shape (p,).
     """
 
     link_lengths: np.ndarray
@@ -85,6 +88,7 @@ class VehicleParams:
     damping: bool = True
     restoring: bool = True
     input_limit: float = 50.0
+    thruster_gains: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         lengths = _frozen(self.link_lengths, None, "link_lengths")
@@ -116,6 +120,11 @@ class VehicleParams:
         )
         if self.link_masses is not None:
             set_(self, "link_masses", _frozen(self.link_masses, (n_links,), "link_masses"))
+        if self.thruster_gains is not None:
+            gains = _frozen(self.thruster_gains, (n_thr,), "thruster_gains")
+            if np.any(gains < 0):
+                raise ParameterError(f"thruster_gains must be >= 0, got {gains}")
+            set_(self, "thruster_gains", gains)
         for name in ("cg_offsets", "cb_offsets"):
             if getattr(self, name) is not None:
                 set_(self, name, _frozen(getattr(self, name), (n_links, 3), name))
@@ -291,13 +300,73 @@ class VehicleParams:
     def thruster_wrenches(self) -> np.ndarray:
         """Unit-thrust wrench (beta, r x beta) of each thruster in its link frame, eq. (4.54).
 
-        Shape (p, 6).
+        Multiplied by :attr:`thruster_gains` when they are given. Shape (p, 6).
         """
         d, r = self.thruster_directions, self.thruster_positions
-        return np.hstack([d, np.cross(r, d)])
+        out = np.hstack([d, np.cross(r, d)])
+        if self.thruster_gains is not None:
+            out = out * self.thruster_gains[:, None]
+        return out
 
     def with_(self, **changes: object) -> VehicleParams:
         """Return a copy with some fields changed (e.g. ``damping=False``)."""
+        return replace(self, **changes)
+
+    def perturbed(
+        self,
+        mass: float | np.ndarray = 1.0,
+        added_mass: float = 1.0,
+        damping: float = 1.0,
+        thruster_gains: float | np.ndarray = 1.0,
+        failed_thrusters: tuple[int, ...] | list[int] = (),
+        neutral_buoyancy: bool = True,
+    ) -> VehicleParams:
+        """A copy with scaled hydrodynamic and actuator parameters (a mismatched plant).
+
+        Args:
+            mass: Factor on every link mass (a scalar or one per link). With
+                ``neutral_buoyancy`` the displaced volumes scale alike, so buoyancy still
+                balances weight (inertia mismatch); otherwise only the masses change
+                (a payload: the vehicle gets heavier or lighter than the water it
+                displaces).
+            added_mass: Factor on the added-mass coefficient C_a (every added-mass term).
+            damping: Factor on the skin-friction and drag coefficients (every damping term).
+            thruster_gains: Factor on each thruster's thrust (a scalar or one per
+                thruster), multiplying the present :attr:`thruster_gains`.
+            failed_thrusters: Indices of thrusters that produce no thrust (gain 0).
+            neutral_buoyancy: Scale the volumes with the masses (see ``mass``).
+
+        Raises:
+            ParameterError: For negative or non-finite factors or bad thruster indices.
+        """
+        factors = {"added_mass": added_mass, "damping": damping}
+        for name, value in factors.items():
+            if not (math.isfinite(value) and value >= 0):
+                raise ParameterError(f"{name} factor must be finite and >= 0, got {value}")
+        m_scale = np.broadcast_to(np.asarray(mass, dtype=np.float64), (self.n_links,))
+        if not np.all(np.isfinite(m_scale)) or np.any(m_scale <= 0):
+            raise ParameterError(f"mass factor must be positive and finite, got {mass}")
+        gains = np.array(
+            np.broadcast_to(np.asarray(thruster_gains, dtype=np.float64), (self.n_thrusters,))
+        )
+        if self.thruster_gains is not None:
+            gains = gains * self.thruster_gains
+        for k in failed_thrusters:
+            if not 0 <= int(k) < self.n_thrusters:
+                raise ParameterError(f"failed thruster index {k} outside 0..{self.n_thrusters - 1}")
+            gains[int(k)] = 0.0
+        changes: dict = {
+            "added_mass_coefficient": self.added_mass_coefficient * float(added_mass),
+            "skin_friction_coefficient": self.skin_friction_coefficient * float(damping),
+            "drag_coefficient": self.drag_coefficient * float(damping),
+            "thruster_gains": gains,
+        }
+        if neutral_buoyancy:
+            changes["link_volumes"] = self.link_volumes * m_scale
+            if self.link_masses is not None:
+                changes["link_masses"] = self.link_masses * m_scale
+        else:
+            changes["link_masses"] = self.masses * m_scale
         return replace(self, **changes)
 
     # --------------------------------------------------------- constructors

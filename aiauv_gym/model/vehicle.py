@@ -72,6 +72,9 @@ class AIAUV:
         params: Vehicle parameters; default :meth:`VehicleParams.eelume`.
         integrator: ``"rk4"`` (default) or ``"bs3"`` (the thesis's ode3).
         max_substep: Largest integration substep [s] used by :meth:`step`.
+        current: Ocean current velocity, NWU world frame [m/s], irrotational and
+            constant over each :meth:`step` (change it between steps with
+            :meth:`set_current`); ``None`` means still water. Shape (3,).
 
     Example:
         >>> model = AIAUV()
@@ -84,6 +87,7 @@ class AIAUV:
         params: VehicleParams | None = None,
         integrator: str = "rk4",
         max_substep: float = 0.01,
+        current: object | None = None,
     ) -> None:
         self.params = VehicleParams.eelume() if params is None else params
         if integrator not in integ.INTEGRATORS:
@@ -97,6 +101,26 @@ class AIAUV:
         self._pk = dyn.pack_params(self.params)
         self._method = integ.INTEGRATORS.index(integrator)
         self._ee_offset = float(self.params.link_lengths[-1])
+        if current is not None:
+            self.set_current(current)
+
+    # ---------------------------------------------------------------- current
+    @property
+    def current(self) -> np.ndarray:
+        """Ocean current velocity, NWU world frame [m/s], a copy. Shape (3,)."""
+        return self._pk[dyn.CURRENT].copy()
+
+    def set_current(self, velocity: object) -> None:
+        """Set the ocean current [m/s] (world frame, shape (3,)) for later calls.
+
+        Damping, added mass and its Coriolis terms act on the velocity relative to the
+        water (:mod:`aiauv_gym.model.dynamics`). Zero is still water, bit for bit.
+
+        Raises:
+            InputShapeError: If ``velocity`` is not a 3-vector.
+            NonFiniteError: If it has NaN or infinite entries.
+        """
+        self._pk[dyn.CURRENT][:] = as_vector(velocity, 3, "current velocity")
 
     # ----------------------------------------------------------------- sizes
     @property
@@ -261,7 +285,11 @@ class AIAUV:
         return dyn.coriolis_matrix(jac, djac, twist, self._pk[2])
 
     def damping_matrix(self, theta: object, zeta: object) -> np.ndarray:
-        """D(theta, zeta) = sum_i J_i^T D_i(V_i) J_i (4.62). Shape (6+n, 6+n)."""
+        """D(theta, zeta) = sum_i J_i^T D_i(V_i) J_i (4.62). Shape (6+n, 6+n).
+
+        Like :meth:`coriolis_matrix`, in still water (V_i the absolute twist): pass the
+        relative velocity to evaluate it in a current.
+        """
         rots = self._rots(theta)
         z = as_vector(zeta, self.n_dof, "zeta")
         jac = kin.link_jacobians(self._pk[0], self._pk[1], rots)
