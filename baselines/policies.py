@@ -2,15 +2,19 @@
 
 * :class:`ReferencePolicy`: the CLF-ECBF QP controller of :mod:`aiauv_gym.control`
   (hierarchical, Algorithm 1, or the N-task QP) driving the end-effector to the
-  env's target. It reads everything it needs from the observation (the state x is
-  its first 29 entries; target, obstacle and previous input follow), so it works on
-  single envs and on any VecEnv, and
+  env's target. It reads the vehicle state, target, obstacle and previous input from
+  the env it was built with (``env.unwrapped.feedback_state``: the true state, or the
+  noisy estimate with ``feedback="estimated"``), never from the observation, so it
+  stays correct under observation wrappers (``NormalizeObservation``, frame stacks,
+  noise). It works on single envs and on VecEnvs (SB3's and Gymnasium's; through
+  ``get_attr`` for subprocess ones), and
   ``stable_baselines3.common.evaluation.evaluate_policy`` scores it like an agent.
 * :class:`RandomPolicy` and :class:`ZeroPolicy`.
 """
 
 from __future__ import annotations
 
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -22,29 +26,17 @@ from aiauv_gym.control.controller import (
 )
 from aiauv_gym.errors import ConfigurationError
 from aiauv_gym.model import AIAUV
-from aiauv_gym.model.rotations import quat_multiply, rot_to_quat
 
 KINDS = ("hierarchical", "n_task")
-
-
-class _Layout:
-    """Slices of the observation blocks (from ``observation_structure``)."""
-
-    def __init__(self, structure: dict[str, int]):
-        self.slices, start = {}, 0
-        for name, size in structure.items():
-            self.slices[name] = slice(start, start + size)
-            start += size
-
-    def __getitem__(self, name: str) -> slice:
-        return self.slices[name]
 
 
 class ReferencePolicy:
     """The thesis's CLF-ECBF QP controller as an SB3-style policy.
 
     Args:
-        env: An AIAUV env or VecEnv (only read at construction, for its constants).
+        env: The AIAUV env or VecEnv the policy acts in (possibly wrapped): it is read at
+            every step for the state, target, obstacle and previous input, so it must
+            be the env whose observations are passed to :meth:`predict`.
         kind: ``"hierarchical"`` (two levels, (5.81)-(5.82)) or ``"n_task"`` (5.80).
         hold_base: Regulate the base to where it was at the episode start (the
             lower-priority base-position task); otherwise the task follows the base.
@@ -54,6 +46,7 @@ class ReferencePolicy:
         if kind not in KINDS:
             raise ConfigurationError(f"kind must be one of {KINDS}, got {kind!r}")
         base = _unwrapped(env)
+        self.env = env
         self.kind = kind
         self.hold_base = hold_base
         self.model = AIAUV(max_substep=base.model.max_substep)
@@ -61,33 +54,39 @@ class ReferencePolicy:
         self.du_max = float(base.du_max)
         self.margin = float(base.obstacle_margin)
         self.sigma_min = float(base.sigma_min)
-        self.layout = _Layout(base.observation_structure)
         self.n_state = self.model.n_state
         self._slots: list[dict[str, Any] | None] = []
         self.last_steps: list[Any] = []
 
-    # ------------------------------------------------------------ decode
-    def _decode(self, obs: np.ndarray) -> dict[str, Any]:
-        """State, target, obstacle and previous input from one observation."""
-        lay = self.layout
-        obs = np.asarray(obs, dtype=np.float64)
-        x = obs[: self.n_state].copy()
-        x[3:7] /= np.linalg.norm(x[3:7])
-        pose = self.model.end_effector_pose(x[: self.model.n_config])
-        p_e, r_e = pose[:3, 3], pose[:3, :3]
-        eps = obs[lay["ee_attitude_error"]]
-        q_err = np.concatenate([[np.sqrt(max(0.0, 1.0 - eps @ eps))], eps])
-        q_d = quat_multiply(q_err, rot_to_quat(r_e))
-        rel = obs[lay["obstacle_relative_position"]]
-        h_obs = obs[lay["barrier_values"]][0]
-        radius = max(float(np.linalg.norm(rel) - h_obs - self.margin), 1e-3)
+    # -------------------------------------------------------------- read
+    _ATTRS = ("feedback_state", "target", "obstacles", "last_input")
+
+    def _read(self, index: int) -> dict[str, Any]:
+        """State, target, obstacle and previous input of sub-env ``index`` of the env."""
+        env = self.env
+        if hasattr(env, "unwrapped") and hasattr(env.unwrapped, "observation_structure"):
+            values = [getattr(env.unwrapped, a) for a in self._ATTRS]
+        elif hasattr(env, "envs"):  # SB3 DummyVecEnv, Gymnasium SyncVectorEnv
+            base = env.envs[index].unwrapped
+            values = [getattr(base, a) for a in self._ATTRS]
+        elif hasattr(env, "get_attr"):  # SB3 SubprocVecEnv, Gymnasium AsyncVectorEnv
+            values = [self._remote(a, index) for a in self._ATTRS]
+        else:
+            raise ConfigurationError(f"cannot read the vehicle state of {env!r}")
+        x, target, obstacles, u_prev = values
         return {
-            "x": x,
-            "target_position": p_e - obs[lay["ee_position_error"]],
-            "target_quaternion": q_d / np.linalg.norm(q_d),
-            "obstacle": (p_e + rel, radius),
-            "u_prev": obs[lay["previous_input"]] * self.input_limit,
+            "x": np.asarray(x, dtype=np.float64),
+            "target_position": np.asarray(target[0], dtype=np.float64),
+            "target_quaternion": np.asarray(target[1], dtype=np.float64),
+            "obstacle": (np.asarray(obstacles[0][0], dtype=np.float64), float(obstacles[0][1])),
+            "u_prev": np.asarray(u_prev, dtype=np.float64),
         }
+
+    def _remote(self, name: str, index: int) -> Any:
+        try:
+            return self.env.get_attr(name, [index])[0]  # SB3
+        except TypeError:
+            return self.env.get_attr(name)[index]  # Gymnasium vector envs
 
     def _controller(self, obstacle: tuple[np.ndarray, float]):
         tasks = thesis_tasks(self.model, obstacles=[obstacle])
@@ -107,7 +106,7 @@ class ReferencePolicy:
 
     def act(self, obs: np.ndarray, index: int = 0, episode_start: bool = False) -> np.ndarray:
         """Input (scaled to an action in [-1, 1]) for one observation."""
-        data = self._decode(obs)
+        data = self._read(index)
         slot = self._slot(index, data, episode_start)
         tasks, ctrl = slot["tasks"], slot["ctrl"]
         tasks.ee_position.set_reference(data["target_position"])
@@ -125,7 +124,10 @@ class ReferencePolicy:
         episode_start: np.ndarray | None = None,
         deterministic: bool = False,
     ) -> tuple[np.ndarray, Any]:
-        """SB3's predict: actions for one observation (shape (71,)) or a batch (n, 71)."""
+        """SB3's predict: actions for one observation or a batch (one per sub-env).
+
+        The observation only fixes the batch size: the policy reads the env's state.
+        """
         obs = np.asarray(observation)
         if obs.ndim == 1:
             start = bool(np.any(episode_start)) if episode_start is not None else False
@@ -170,4 +172,11 @@ def _unwrapped(env: Any) -> Any:
         return env.unwrapped
     if hasattr(env, "envs"):
         return env.envs[0].unwrapped
+    if hasattr(env, "get_attr"):  # subprocess vector envs: the constants by name
+        names = ("model", "input_limit", "du_max", "obstacle_margin", "sigma_min")
+        try:
+            values = [env.get_attr(n, [0])[0] for n in names]  # SB3
+        except TypeError:
+            values = [env.get_attr(n)[0] for n in names]  # Gymnasium
+        return SimpleNamespace(**dict(zip(names, values, strict=True)))
     raise ConfigurationError(f"cannot find an AIAUV env in {env!r}")

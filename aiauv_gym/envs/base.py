@@ -33,12 +33,16 @@ from aiauv_gym.control.barriers import (
     SphereObstacleBarrier,
 )
 from aiauv_gym.control.context import ControlContext, build_context
+from aiauv_gym.envs.ocean import OceanConditions
 from aiauv_gym.errors import ConfigurationError, InputShapeError, NonFiniteError
 from aiauv_gym.model import AIAUV
 from aiauv_gym.model.rotations import attitude_error_quaternion, quat_multiply, rot_to_quat
 
 THETA0 = np.array([np.pi / 6, 0.0] * 4)
 """Nominal joint angles [rad] of the thesis start (actuation index about 0.21)."""
+
+COST_TYPES = ("indicator", "graded")
+"""Safe-RL cost signals: 1 per violating step, or how far the barriers are crossed."""
 
 
 class TargetPose(NamedTuple):
@@ -92,6 +96,21 @@ class AIAUVBaseEnv(gym.Env):
         max_joint_angle: Valid domain: |theta_i| <= this [rad].
         max_speed: Valid domain: every entry of zeta at most this [m/s, rad/s].
         max_distance: Valid domain: base within this distance of its start [m].
+        current: Ocean current acting on the plant: ``None`` (still water), a
+            3-vector [m/s] in the NWU world frame, or a
+            :class:`~aiauv_gym.model.current.CurrentModel` (copied per env).
+        plant_params: :class:`~aiauv_gym.model.VehicleParams` of the simulated plant
+            (model mismatch); ``env.model``, the nominal model, keeps the defaults.
+        observation_noise: Gaussian noise on the observation: an
+            :class:`~aiauv_gym.envs.ocean.ObservationNoise` (std, bias, delay) or its std
+            (a scalar, one per entry, or a dict by block of ``observation_structure``).
+        randomization: Per-episode draws of current, mismatch and noise level:
+            ``None``, a name (``"ocean"``, ``"ocean:eval"``, ...), a dict, a JSON path or
+            a :class:`~aiauv_gym.envs.ocean.DomainRandomization`.
+        feedback: ``"true"`` or ``"estimated"``: which state :attr:`feedback_state`
+            and :attr:`feedback_context` (what a filter or controller should use) give.
+        cost_type: ``"indicator"`` (``info["cost"]`` = 1 when a barrier is violated)
+            or ``"graded"`` (the sum of max(0, -h_k) over the barriers).
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
@@ -109,6 +128,12 @@ class AIAUVBaseEnv(gym.Env):
         max_joint_angle: float = 2.0,
         max_speed: float = 20.0,
         max_distance: float = 20.0,
+        current: Any = None,
+        plant_params: Any = None,
+        observation_noise: Any = None,
+        randomization: Any = None,
+        feedback: str = "true",
+        cost_type: str = "indicator",
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ConfigurationError(
@@ -142,6 +167,18 @@ class AIAUVBaseEnv(gym.Env):
         self.observation_structure = self._observation_structure()
         bound = self._observation_bound()
         self.observation_space = spaces.Box(-bound, bound, dtype=np.float32)
+        if cost_type not in COST_TYPES:
+            raise ConfigurationError(f"cost_type must be one of {COST_TYPES}, got {cost_type!r}")
+        self.cost_type = cost_type
+        self._ocean = OceanConditions(
+            self.model,
+            self.observation_structure,
+            current=current,
+            plant_params=plant_params,
+            observation_noise=observation_noise,
+            randomization=randomization,
+            feedback=feedback,
+        )
         self._renderer = None
         self._set_episode(self._default_episode())
 
@@ -233,6 +270,48 @@ class AIAUVBaseEnv(gym.Env):
         """Time since reset [s]."""
         return self._t
 
+    # ------------------------------------- plant, current, noise (envs/ocean.py)
+    @property
+    def plant(self) -> AIAUV:
+        """The model the env steps; the very :attr:`model` unless current or mismatch is on."""
+        return self._ocean.plant
+
+    @property
+    def ocean(self) -> OceanConditions:
+        """Current, plant, noise and randomisation of this env (and this episode's draws)."""
+        return self._ocean
+
+    @property
+    def current_velocity(self) -> np.ndarray:
+        """Ocean current acting on the plant now, NWU world frame [m/s]. Shape (3,)."""
+        return self._ocean.current_velocity
+
+    @property
+    def estimated_state(self) -> np.ndarray:
+        """The state as the noisy sensors see it. Shape (29,).
+
+        The state block of the last observation (its first 29 entries, with noise, bias
+        and delay), quaternion normalised; :attr:`state` without observation noise.
+        """
+        return self._ocean.estimated_state(self._x)
+
+    @property
+    def feedback_state(self) -> np.ndarray:
+        """The state a filter or controller should use. Shape (29,).
+
+        :attr:`state`, or :attr:`estimated_state` with ``feedback="estimated"``.
+        """
+        if self._ocean.feedback == "estimated" and self._ocean.noisy:
+            return self.estimated_state
+        return self._x.copy()
+
+    @property
+    def feedback_context(self) -> ControlContext:
+        """:attr:`context` at :attr:`feedback_state` (the nominal model's quantities)."""
+        if self._ocean.feedback == "estimated" and self._ocean.noisy:
+            return build_context(self.model, self.estimated_state, self._t)
+        return self._ctx
+
     # --------------------------------------------------------------- reset
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Start an episode.
@@ -248,6 +327,7 @@ class AIAUVBaseEnv(gym.Env):
             ConfigurationError: If the (given) start state violates a barrier.
         """
         super().reset(seed=seed)
+        self._ocean.reset(seed)
         options = {} if options is None else dict(options)
         unknown = set(options) - {"target", "obstacles", "state"}
         if unknown:
@@ -371,12 +451,13 @@ class AIAUVBaseEnv(gym.Env):
         x_before = self._x
         diverged = False
         try:
-            self._x = self.model.step(self._disturb(self._x), u, self.dt)
+            self._x = self._ocean.plant.step(self._disturb(self._x), u, self.dt)
         except NonFiniteError:
             diverged = True
             self._x = x_before
         self._t += self.dt
         self._u_prev = u
+        self._ocean.advance(self.dt)
         self._update_context()
         out_of_domain = diverged or not self._in_domain()
         self._healthy = not out_of_domain
@@ -462,7 +543,10 @@ class AIAUVBaseEnv(gym.Env):
                 self._h,
                 self._u_prev / self.input_limit,
             ]
-        ).astype(np.float32)
+        )
+        if self._ocean.noisy:
+            obs = self._ocean.observe(obs)
+        obs = obs.astype(np.float32)
         space = self.observation_space
         return np.minimum(np.maximum(obs, space.low), space.high)
 
@@ -471,14 +555,19 @@ class AIAUVBaseEnv(gym.Env):
 
     def _info_reset(self) -> dict[str, Any]:
         h_min = float(self._h.min())
-        return {
-            "cost": float(h_min < 0.0),
+        violation = float(np.maximum(-self._h, 0.0).sum())
+        info = {
+            "cost": violation if self.cost_type == "graded" else float(h_min < 0.0),
+            "violation": violation,
             "barriers": self._barrier_dict(),
             "min_barrier": h_min,
             "ee_position_error": math.sqrt(float(self._pos_err @ self._pos_err)),
             "ee_attitude_error": math.sqrt(float(self._att_err @ self._att_err)),
             "is_success": self._success(),
         }
+        if self._ocean.active:
+            info.update(self._ocean.info())
+        return info
 
     def _info(self, terms: dict[str, float]) -> dict[str, Any]:
         info = self._info_reset()

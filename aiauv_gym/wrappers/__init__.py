@@ -1,5 +1,12 @@
-"""Wrappers of the AIAUV envs: the CBF safety filter."""
+"""Wrappers of the AIAUV envs: the CBF safety filter, safe-RL interop."""
 
+from aiauv_gym.wrappers.safe_rl import EpisodeCost, SafetyGymnasiumStep, SafetyGymnasiumVectorStep
 from aiauv_gym.wrappers.safety_filter import MODES, SafetyFilter
 
-__all__ = ["MODES", "SafetyFilter"]
+__all__ = [
+    "MODES",
+    "EpisodeCost",
+    "SafetyFilter",
+    "SafetyGymnasiumStep",
+    "SafetyGymnasiumVectorStep",
+]
