@@ -1,0 +1,133 @@
+"""Safe-RL interop: episode cost, graded cost, Safety-Gymnasium step tuples, vector autoreset."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, SyncVectorEnv
+from gymnasium.wrappers import NormalizeObservation
+
+from aiauv_gym.registration import register_envs
+from aiauv_gym.wrappers import EpisodeCost, SafetyGymnasiumStep, SafetyGymnasiumVectorStep
+from baselines import ReferencePolicy
+
+register_envs()
+REACH = "aiauv_gym/AIAUVReach-v0"
+
+
+class _CostOnLastStep(gym.Env):
+    """Three-step episodes; cost 1 on the last step only, 0 at reset and before."""
+
+    observation_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
+    action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.k = 0
+        return np.zeros(1, np.float32), {"cost": 0.0}
+
+    def step(self, action):
+        self.k += 1
+        last = self.k == 3
+        return np.zeros(1, np.float32), 1.0, last, False, {"cost": float(last)}
+
+
+def test_episode_cost_is_the_sum_of_step_costs_at_the_end():
+    env = gym.make(REACH, max_episode_steps=25)
+    assert any(isinstance(w, EpisodeCost) for w in _chain(env))
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    costs = []
+    while True:
+        _, _, term, trunc, info = env.step(rng.uniform(-1, 1, 15).astype(np.float32))
+        costs.append(info["cost"])
+        assert info["cumulative_cost"] == pytest.approx(sum(costs))
+        if term or trunc:
+            break
+        assert "episode_cost" not in info
+    assert info["episode_cost"] == pytest.approx(sum(costs))
+    assert sum(costs) > 0  # full-scale random inputs do cross a barrier here
+
+
+def _chain(env):
+    while True:
+        yield env
+        if not hasattr(env, "env"):
+            return
+        env = env.env
+
+
+def test_graded_cost_measures_how_far_the_barriers_are_crossed():
+    graded = gym.make(REACH, cost_type="graded")
+    plain = gym.make(REACH)
+    graded.reset(seed=0)
+    plain.reset(seed=0)
+    rng = np.random.default_rng(0)
+    seen = False
+    for _ in range(25):
+        a = rng.uniform(-1, 1, 15).astype(np.float32)
+        _, _, _, _, ig = graded.step(a)
+        _, _, _, _, ip = plain.step(a)
+        h = np.array(list(ig["barriers"].values()))
+        assert ig["cost"] == pytest.approx(np.sum(np.maximum(-h, 0.0)))
+        assert ip["cost"] == float(h.min() < 0)
+        assert ig["violation"] == ip["violation"] == ig["cost"]
+        seen |= ig["cost"] > 0
+    assert seen
+
+
+def test_safety_gymnasium_step_tuple():
+    env = SafetyGymnasiumStep(gym.make(REACH, max_episode_steps=5))
+    env.reset(seed=0)
+    out = env.step(env.action_space.sample())
+    assert len(out) == 6
+    obs, reward, cost, terminated, truncated, info = out
+    assert obs.shape == (71,) and isinstance(cost, float) and cost == info["cost"]
+    assert isinstance(reward, float) and not terminated
+
+
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
+def test_vector_autoreset_keeps_the_cost_of_the_last_step(mode):
+    venv = SyncVectorEnv([_CostOnLastStep, _CostOnLastStep], autoreset_mode=mode)
+    raw = SyncVectorEnv([_CostOnLastStep, _CostOnLastStep], autoreset_mode=mode)
+    safe = SafetyGymnasiumVectorStep(venv)
+    safe.reset(seed=0)
+    raw.reset(seed=0)
+    costs, raw_costs, dones = [], [], []
+    for _ in range(8):
+        a = np.zeros((2, 1), np.float32)
+        _, _, cost, term, trunc, _ = safe.step(a)
+        _, _, _, _, info = raw.step(a)
+        costs.append(cost)
+        raw_costs.append(np.where(info.get("_cost", False), info.get("cost", 0.0), 0.0))
+        dones.append(term | trunc)
+    costs, raw_costs, dones = np.array(costs), np.array(raw_costs), np.array(dones)
+    np.testing.assert_array_equal(costs, dones.astype(float))  # cost exactly on episode ends
+    per_episode = costs.sum(axis=0)
+    assert np.all(per_episode == dones.sum(axis=0))
+    if mode == AutoresetMode.SAME_STEP:  # what the wrapper fixes: the info holds the reset's
+        assert raw_costs.sum() == 0
+
+
+def test_reference_policy_reads_the_env_state_under_normalize_observation():
+    """Decoding the state from a normalised observation crossed a barrier within 6 steps."""
+    env = NormalizeObservation(gym.make(REACH))
+    policy = ReferencePolicy(env)
+    obs, _ = env.reset(seed=0)
+    lowest = np.inf
+    for k in range(40):
+        action, _ = policy.predict(obs, episode_start=np.array([k == 0]))
+        obs, _, term, _, info = env.step(action)
+        lowest = min(lowest, info["min_barrier"])
+        assert not term
+    assert lowest >= -1e-6
+    assert np.abs(obs[:3]).max() < 10  # the observation really is normalised
+
+
+def test_reference_policy_acts_on_the_env_not_on_the_observation():
+    env = gym.make(REACH)
+    policy = ReferencePolicy(env)
+    obs, _ = env.reset(seed=2)
+    a1, _ = policy.predict(obs, episode_start=np.array([True]))
+    a2, _ = policy.predict(np.zeros_like(obs), episode_start=np.array([False]))
+    np.testing.assert_allclose(a1, a2, atol=1e-6)
