@@ -1,12 +1,15 @@
 """Steps per second of the raw env, env + safety filter, env + reference controller.
 
-Run: ``python benchmarks/bench_env.py [--steps 2000] [--blocks 10]``. All three are
+Run: ``python benchmarks/bench_env.py [--steps 2000] [--blocks 10] [--ocean]``. All are
 timed in one run, one process (one core): random actions for the raw env and the
 filter (worst case: the filter's QP is active most of the time), the hierarchical
 CLF-ECBF controller for the reference. Episodes are reset every 200 steps so the
 vehicle stays in its valid domain. The configurations are timed in interleaved blocks
 (raw, filter, reference, raw, ...) and the median block is reported, so that a slow
-phase of this shared machine hits all three alike.
+phase of this shared machine hits all three alike. ``--ocean`` adds the raw env and
+the env + filter with a constant 0.3 m/s current on the plant, and the raw env with
+the ``"ocean"`` randomisation (Gauss-Markov current, perturbed plant, observation
+noise), with their ratios to the same configuration in still water.
 """
 
 from __future__ import annotations
@@ -53,6 +56,7 @@ def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--steps", type=int, default=2000, help="steps per configuration")
     p.add_argument("--blocks", type=int, default=10, help="interleaved blocks")
+    p.add_argument("--ocean", action="store_true", help="add current/mismatch/noise configs")
     args = p.parse_args()
 
     def random_action(obs, rng, start):
@@ -71,6 +75,22 @@ def main() -> None:
         "env + SafetyFilter (random actions)": Runner(filtered, random_action),
         "env + reference controller (hierarchical)": Runner(ref_env, ref_action),
     }
+    still = {}
+    if args.ocean:
+        current = {"current": (0.3, 0.0, 0.0)}
+        ocean = {
+            "raw env, current 0.3 m/s": (gym.make(ENV, **current).unwrapped, False),
+            "env + SafetyFilter, current 0.3 m/s": (gym.make(ENV, **current).unwrapped, True),
+            "raw env, 'ocean' randomisation": (
+                gym.make(ENV, randomization="ocean").unwrapped,
+                False,
+            ),
+        }
+        for name, (env, with_filter) in ocean.items():
+            runners[name] = Runner(SafetyFilter(env) if with_filter else env, random_action)
+            still[name] = (
+                "env + SafetyFilter (random actions)" if with_filter else "raw env (random actions)"
+            )
     for r in runners.values():
         r.block(50)  # warm-up (numba, solvers)
         r.rates.clear()
@@ -89,7 +109,14 @@ def main() -> None:
     print("|---|---|---|---|")
     base = results["raw env (random actions)"]
     for name, rate in results.items():
-        print(f"| {name} | {rate:.0f} | {targets.get(name, '-')} | {rate / base:.2f} |")
+        if name not in still:
+            print(f"| {name} | {rate:.0f} | {targets.get(name, '-')} | {rate / base:.2f} |")
+    if still:
+        print("\n| configuration | steps/s | still-water configuration | ratio |")
+        print("|---|---|---|---|")
+        for name, ref_name in still.items():
+            ratio = results[name] / results[ref_name]
+            print(f"| {name} | {results[name]:.0f} | {ref_name} | {ratio:.3f} |")
 
 
 if __name__ == "__main__":

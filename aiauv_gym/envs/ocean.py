@@ -166,6 +166,8 @@ def _intervals(value: Any, name: str) -> tuple[tuple[float, float], ...]:
 
 def _draw(intervals: tuple[tuple[float, float], ...], rng: np.random.Generator) -> float:
     """Uniform on a union of intervals (each chosen in proportion to its length)."""
+    if len(intervals) == 1:
+        return float(rng.uniform(*intervals[0]))
     lengths = np.array([b - a for a, b in intervals])
     if lengths.sum() == 0:
         return intervals[int(rng.integers(len(intervals)))][0]

@@ -145,9 +145,11 @@ class GaussMarkovCurrent(CurrentModel):
         if not (lo[0] <= mean_speed <= hi[0]):
             raise ConfigurationError(f"mean_speed {mean_speed} outside speed_bounds {speed_bounds}")
         self.lower, self.upper = lo, hi
+        self._mean, self._lo, self._hi = self.mean.tolist(), lo.tolist(), hi.tolist()
         self.random_start = bool(random_start)
         self._rng = np.random.default_rng(0)
-        self._s = self.mean.copy()  # (speed, direction, elevation)
+        self._dt = None
+        self._s = self.mean.tolist()  # (speed, direction, elevation)
         self._v = self._velocity()
 
     def reset(self, rng: np.random.Generator | None = None) -> None:
@@ -157,15 +159,23 @@ class GaussMarkovCurrent(CurrentModel):
         s = self.mean.copy()
         if self.random_start:
             s += self.std * self._rng.normal(size=3)
-        self._s = np.minimum(np.maximum(s, self.lower), self.upper)
+        self._s = np.minimum(np.maximum(s, self.lower), self.upper).tolist()
         self._v = self._velocity()
 
     def step(self, dt: float) -> None:
         """One exact Ornstein-Uhlenbeck step of length ``dt`` [s], then saturation."""
-        a = np.exp(-float(dt) / self.time_constant)
-        noise = self.std * np.sqrt(1.0 - a * a) * self._rng.normal(size=3)
-        s = self.mean + a * (self._s - self.mean) + noise
-        self._s = np.minimum(np.maximum(s, self.lower), self.upper)
+        if dt != self._dt:  # the step coefficients, cached per step length
+            a = np.exp(-float(dt) / self.time_constant)
+            self._coef = (a.tolist(), (self.std * np.sqrt(1.0 - a * a)).tolist())
+            self._dt = dt
+        a, g = self._coef
+        n = self._rng.normal(size=3).tolist()
+        mean, lo, hi = self._mean, self._lo, self._hi
+        s = [
+            min(max(mean[k] + a[k] * (self._s[k] - mean[k]) + g[k] * n[k], lo[k]), hi[k])
+            for k in range(3)
+        ]
+        self._s = s
         self._v = self._velocity()
 
     def _velocity(self) -> np.ndarray:

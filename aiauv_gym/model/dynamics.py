@@ -234,40 +234,42 @@ def link_bias_wrench_current(
     damping in the relative twist V_r = V - (vc, 0); includes -M_A dV_c/dt with
     dV_c/dt = (vc x omega, 0) (irrotational current, constant in the world frame).
     """
-    w0, w1, w2 = twist[3], twist[4], twist[5]
+    v0, v1, v2, w0, w1, w2 = twist[0], twist[1], twist[2], twist[3], twist[4], twist[5]
+    c0, c1, c2 = vc[0], vc[1], vc[2]
     # dV_c/dt in the link frame: d(R^T v_c)/dt = -omega x (R^T v_c) = vc x omega
-    dc0 = vc[1] * w2 - vc[2] * w1
-    dc1 = vc[2] * w0 - vc[0] * w2
-    dc2 = vc[0] * w1 - vc[1] * w0
+    dc0 = c1 * w2 - c2 * w1
+    dc1 = c2 * w0 - c0 * w2
+    dc2 = c0 * w1 - c1 * w0
+    r0, r1, r2 = v0 - c0, v1 - c1, v2 - c2  # relative linear velocity
     mom = np.empty(6)
     out = np.empty(6)
-    pa = np.empty(3)
     for r in range(6):
         m_acc = 0.0
         o_acc = 0.0
-        a_cur = ma[r, 0] * vc[0] + ma[r, 1] * vc[1] + ma[r, 2] * vc[2]
         for c in range(6):
             m_acc += mi[r, c] * twist[c]
             o_acc += mi[r, c] * acc[c]
-        mom[r] = m_acc - a_cur  # M_R V + M_A V_r
+        mom[r] = m_acc - (ma[r, 0] * c0 + ma[r, 1] * c1 + ma[r, 2] * c2)  # M_R V + M_A V_r
         out[r] = o_acc - (ma[r, 0] * dc0 + ma[r, 1] * dc1 + ma[r, 2] * dc2)
-        if r < 3:
-            a_twist = 0.0
-            for c in range(6):
-                a_twist += ma[r, c] * twist[c]
-            pa[r] = a_twist - a_cur  # linear part of M_A V_r
-    v0, v1, v2 = twist[0], twist[1], twist[2]
+    # linear part of M_A V_r
+    pa0 = ma[0, 0] * r0 + ma[0, 1] * r1 + ma[0, 2] * r2
+    pa1 = ma[1, 0] * r0 + ma[1, 1] * r1 + ma[1, 2] * r2
+    pa2 = ma[2, 0] * r0 + ma[2, 1] * r1 + ma[2, 2] * r2
+    pa0 += ma[0, 3] * w0 + ma[0, 4] * w1 + ma[0, 5] * w2
+    pa1 += ma[1, 3] * w0 + ma[1, 4] * w1 + ma[1, 5] * w2
+    pa2 += ma[2, 3] * w0 + ma[2, 4] * w1 + ma[2, 5] * w2
     p0, p1, p2, h0, h1, h2 = mom[0], mom[1], mom[2], mom[3], mom[4], mom[5]
-    c0, c1, c2 = vc[0], vc[1], vc[2]
     out[0] += w1 * p2 - w2 * p1
     out[1] += w2 * p0 - w0 * p2
     out[2] += w0 * p1 - w1 * p0
-    out[3] += v1 * p2 - v2 * p1 + w1 * h2 - w2 * h1 - (c1 * pa[2] - c2 * pa[1])
-    out[4] += v2 * p0 - v0 * p2 + w2 * h0 - w0 * h2 - (c2 * pa[0] - c0 * pa[2])
-    out[5] += v0 * p1 - v1 * p0 + w0 * h1 - w1 * h0 - (c0 * pa[1] - c1 * pa[0])
-    for r in range(6):
-        vr = twist[r] - vc[r] if r < 3 else twist[r]
-        out[r] += (dlin[r] + dquad[r] * abs(vr)) * vr
+    out[3] += v1 * p2 - v2 * p1 + w1 * h2 - w2 * h1 - (c1 * pa2 - c2 * pa1)
+    out[4] += v2 * p0 - v0 * p2 + w2 * h0 - w0 * h2 - (c2 * pa0 - c0 * pa2)
+    out[5] += v0 * p1 - v1 * p0 + w0 * h1 - w1 * h0 - (c0 * pa1 - c1 * pa0)
+    out[0] += (dlin[0] + dquad[0] * abs(r0)) * r0
+    out[1] += (dlin[1] + dquad[1] * abs(r1)) * r1
+    out[2] += (dlin[2] + dquad[2] * abs(r2)) * r2
+    for r in range(3, 6):
+        out[r] += (dlin[r] + dquad[r] * abs(twist[r])) * twist[r]
     return out
 
 
