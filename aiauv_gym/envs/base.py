@@ -555,7 +555,7 @@ class AIAUVBaseEnv(gym.Env):
 
     def _info_reset(self) -> dict[str, Any]:
         h_min = float(self._h.min())
-        violation = float(np.maximum(-self._h, 0.0).sum())
+        violation = 0.0 if h_min >= 0.0 else float(np.maximum(-self._h, 0.0).sum())
         info = {
             "cost": violation if self.cost_type == "graded" else float(h_min < 0.0),
             "violation": violation,

@@ -1,0 +1,133 @@
+"""Side-by-side env speed of this checkout and an older commit, in one process.
+
+Run: ``python benchmarks/bench_env_ab.py --base-ref aff9288 [--steps 3000] [--blocks 15]``
+from a git checkout. The script exports ``--base-ref`` with ``git archive`` into a
+temporary folder (kept per commit, so its numba cache is reused), renames its package
+to ``aiauv_gym_base`` (imports rewritten) and imports both versions into this process.
+The raw env and the env + SafetyFilter of both versions (and, unless ``--current 0``,
+this checkout's env with a constant current of that speed along x) then run in
+interleaved blocks of seeded random actions, episodes reset every 200 steps; the
+median block rate and the median of the per-round ratios (blocks adjacent in time)
+are printed. Separate processes are no good on a shared machine: whole processes
+land in slow or fast phases (10-30 % apart) and drown a few-per-cent difference.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def export_base(ref: str, dest: Path) -> None:
+    """``git archive ref aiauv_gym`` into ``dest/aiauv_gym_base`` with imports renamed."""
+    archive = subprocess.run(
+        ["git", "-C", str(ROOT), "archive", ref, "aiauv_gym"], check=True, capture_output=True
+    ).stdout
+    subprocess.run(["tar", "-x", "-C", str(dest)], input=archive, check=True)
+    (dest / "aiauv_gym").rename(dest / "aiauv_gym_base")
+    pattern = re.compile(r"\baiauv_gym(?=[.\s:])")
+    for path in (dest / "aiauv_gym_base").rglob("*.py"):
+        text = path.read_text()
+        text = text.replace("register_envs()\n", "")  # the ids belong to this checkout
+        path.write_text(pattern.sub("aiauv_gym_base", text))
+
+
+class Runner:
+    """Steps one env with seeded random actions, block by block."""
+
+    def __init__(self, env, seed: int = 0) -> None:
+        self.env = env
+        env.reset(seed=seed)
+        self.rng = np.random.default_rng(seed)
+        self.k = 0
+        self.rates: list[float] = []
+
+    def block(self, steps: int) -> None:
+        """Run ``steps`` steps and record their rate [steps/s]."""
+        actions = self.rng.uniform(-1, 1, (steps, 15)).astype(np.float32)
+        t0 = time.perf_counter()
+        for a in actions:
+            _, _, term, trunc, _ = self.env.step(a)
+            self.k += 1
+            if term or trunc or self.k % 200 == 0:
+                self.env.reset()
+        self.rates.append(steps / (time.perf_counter() - t0))
+
+
+def main() -> None:
+    p = argparse.ArgumentParser()
+    p.add_argument("--base-ref", default="main", help="git commit or branch to compare with")
+    p.add_argument("--steps", type=int, default=3000, help="steps per configuration")
+    p.add_argument("--blocks", type=int, default=15, help="interleaved rounds")
+    p.add_argument("--current", type=float, default=0.3, help="current speed [m/s]; 0: none")
+    args = p.parse_args()
+    commit = subprocess.run(
+        ["git", "-C", str(ROOT), "rev-parse", args.base_ref],
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout.strip()
+    tmp = Path(tempfile.gettempdir()) / f"aiauv_base_{commit[:12]}"  # kept: numba cache
+    if not (tmp / "aiauv_gym_base").is_dir():
+        tmp.mkdir(parents=True, exist_ok=True)
+        export_base(commit, tmp)
+    sys.path.insert(0, str(tmp))
+    sys.path.insert(0, str(ROOT))
+    base_reach = importlib.import_module("aiauv_gym_base.envs.reach")
+    base_filter = importlib.import_module("aiauv_gym_base.wrappers")
+    new_reach = importlib.import_module("aiauv_gym.envs.reach")
+    new_filter = importlib.import_module("aiauv_gym.wrappers")
+    runners = {
+        "raw env [base]": Runner(base_reach.AIAUVReachEnv()),
+        "raw env [new]": Runner(new_reach.AIAUVReachEnv()),
+        "env + SafetyFilter [base]": Runner(base_filter.SafetyFilter(base_reach.AIAUVReachEnv())),
+        "env + SafetyFilter [new]": Runner(new_filter.SafetyFilter(new_reach.AIAUVReachEnv())),
+    }
+    pairs = [
+        ("raw env [new]", "raw env [base]"),
+        ("env + SafetyFilter [new]", "env + SafetyFilter [base]"),
+    ]
+    if args.current > 0:
+        current = (args.current, 0.0, 0.0)
+        runners["raw env, current [new]"] = Runner(new_reach.AIAUVReachEnv(current=current))
+        runners["env + SafetyFilter, current [new]"] = Runner(
+            new_filter.SafetyFilter(new_reach.AIAUVReachEnv(current=current))
+        )
+        pairs += [
+            ("raw env, current [new]", "raw env [new]"),
+            ("env + SafetyFilter, current [new]", "env + SafetyFilter [new]"),
+        ]
+    for r in runners.values():
+        r.block(100)  # warm-up: numba compilation or cache load, solvers
+        r.rates.clear()
+    per_block = max(args.steps // args.blocks, 1)
+    for _ in range(args.blocks):
+        for r in runners.values():
+            r.block(per_block)
+    print(
+        f"base: {args.base_ref} ({commit[:7]}), {args.steps} steps per configuration in "
+        f"{args.blocks} interleaved rounds, random actions; median block [steps/s]\n"
+    )
+    print("| configuration | steps/s |")
+    print("|---|---|")
+    for name, r in runners.items():
+        print(f"| {name} | {np.median(r.rates):.0f} |")
+    print("\n| ratio | median of per-round ratios | range |")
+    print("|---|---|---|")
+    for a, b in pairs:
+        ratios = np.array(runners[a].rates) / np.array(runners[b].rates)
+        print(f"| {a} / {b} | {np.median(ratios):.3f} | {ratios.min():.2f}-{ratios.max():.2f} |")
+
+
+if __name__ == "__main__":
+    main()
