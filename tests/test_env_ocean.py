@@ -301,3 +301,16 @@ def test_env_with_everything_on_pickles_and_continues_identically():
         o2, r2, *_, i2 = clone.step(a)
         assert np.array_equal(o1, o2) and r1 == r2
         assert np.array_equal(i1["current"], i2["current"])
+
+
+def test_disturbed_env_passes_both_env_checkers():
+    import warnings
+
+    from gymnasium.utils.env_checker import check_env
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        env = gym.make(REACH, randomization="ocean", observation_noise=0.01, feedback="estimated")
+        check_env(env.unwrapped, skip_render_check=True)
+        sb3_check_env(env.unwrapped)

@@ -283,7 +283,11 @@ def generalized_terms(x: np.ndarray, pk: tuple):
     """Mass matrix, bias and link quantities at state x.
 
     Returns ``(M, bias, jac, rots)`` with bias = C zeta + D zeta + g (Shape (6+n,)).
+    In a current (``pk[CURRENT]`` non-zero) :func:`generalized_terms_in_current`.
     """
+    cur = pk[CURRENT]
+    if cur[0] != 0.0 or cur[1] != 0.0 or cur[2] != 0.0:
+        return generalized_terms_in_current(x, pk)
     lengths, axes, mi, dlin, dquad, f_coef, m_coef = pk[0], pk[1], pk[2], pk[3], pk[4], pk[5], pk[6]
     n = axes.shape[0]
     quat = _unit_quat(x[3:7])
@@ -296,17 +300,32 @@ def generalized_terms(x: np.ndarray, pk: tuple):
     bias = np.zeros(nd)
     rel = kin.relative_rotations(rots)
     gam = gravity_in_links(rel, quat)
-    cur = pk[CURRENT]
-    if cur[0] != 0.0 or cur[1] != 0.0 or cur[2] != 0.0:
-        vc = current_in_links(rel, quat, cur)
-        ma = pk[ADDED_MASS]
-        for i in range(n + 1):
-            w = link_bias_wrench_current(mi[i], ma[i], dlin[i], dquad[i], twist[i], acc[i], vc[i])
-            w += restoring_wrench(f_coef[i], m_coef[i], gam[i])
-            _add_jt_wrench(jac[i], w, bias, min(6 + i, nd))
-        return mass_matrix(jac, mi), bias, jac, rots
     for i in range(n + 1):
         w = link_bias_wrench(mi[i], dlin[i], dquad[i], twist[i], acc[i])
+        w += restoring_wrench(f_coef[i], m_coef[i], gam[i])
+        _add_jt_wrench(jac[i], w, bias, min(6 + i, nd))
+    return mass_matrix(jac, mi), bias, jac, rots
+
+
+@njit(**_JIT)
+def generalized_terms_in_current(x: np.ndarray, pk: tuple):
+    """:func:`generalized_terms` with the current ``pk[CURRENT]`` (relative velocities)."""
+    lengths, axes, mi, dlin, dquad, f_coef, m_coef = pk[0], pk[1], pk[2], pk[3], pk[4], pk[5], pk[6]
+    n = axes.shape[0]
+    quat = _unit_quat(x[3:7])
+    theta = x[7 : 7 + n]
+    zeta = x[7 + n :]
+    rots = kin.joint_rotations(axes, theta)
+    jac = kin.link_jacobians(lengths, axes, rots)
+    twist, acc = kin.link_twists(lengths, axes, rots, zeta)
+    nd = 6 + n
+    bias = np.zeros(nd)
+    rel = kin.relative_rotations(rots)
+    gam = gravity_in_links(rel, quat)
+    vc = current_in_links(rel, quat, pk[CURRENT])
+    ma = pk[ADDED_MASS]
+    for i in range(n + 1):
+        w = link_bias_wrench_current(mi[i], ma[i], dlin[i], dquad[i], twist[i], acc[i], vc[i])
         w += restoring_wrench(f_coef[i], m_coef[i], gam[i])
         _add_jt_wrench(jac[i], w, bias, min(6 + i, nd))
     return mass_matrix(jac, mi), bias, jac, rots
