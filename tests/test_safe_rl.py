@@ -131,3 +131,30 @@ def test_reference_policy_acts_on_the_env_not_on_the_observation():
     a1, _ = policy.predict(obs, episode_start=np.array([True]))
     a2, _ = policy.predict(np.zeros_like(obs), episode_start=np.array([False]))
     np.testing.assert_allclose(a1, a2, atol=1e-6)
+
+
+def _reach_env():
+    return gym.make(REACH, max_episode_steps=50)
+
+
+def test_reference_policy_on_a_subprocess_vec_env_matches_the_in_process_one():
+    """SubprocVecEnv: the state comes through get_attr; same actions as DummyVecEnv."""
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    sub = SubprocVecEnv([_reach_env, _reach_env], start_method="fork")
+    dummy = DummyVecEnv([_reach_env, _reach_env])
+    try:
+        for venv in (sub, dummy):
+            venv.seed(5)
+        obs_s, obs_d = sub.reset(), dummy.reset()
+        p_sub, p_dummy = ReferencePolicy(sub), ReferencePolicy(dummy)
+        start = np.array([True, True])
+        for _ in range(3):
+            a_s, _ = p_sub.predict(obs_s, episode_start=start)
+            a_d, _ = p_dummy.predict(obs_d, episode_start=start)
+            np.testing.assert_array_equal(a_s, a_d)
+            obs_s, *_ = sub.step(a_s)
+            obs_d, *_ = dummy.step(a_d)
+            start = np.array([False, False])
+    finally:
+        sub.close()
