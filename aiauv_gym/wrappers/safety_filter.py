@@ -303,7 +303,10 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
             "certificate_margin", "rollouts", "qp_status"}`` (module docstring).
         """
         base = self.env.unwrapped
-        x, u_prev = base.state, base.last_input
+        # the state the env lets its feedback read: the true one, or with
+        # feedback="estimated" the noisy estimate (the guarantee needs the true state)
+        x = base.feedback_state if hasattr(base, "feedback_state") else base.state
+        u_prev = base.last_input
         cert = self.certifier
         margins = self._margin_floor(cert.barrier_values(x))
         rollouts = 1
@@ -368,7 +371,8 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
         """The CBF-QP projection of ``u_rl`` (``None`` if the QP found no answer)."""
         base = self.env.unwrapped
         obj = Objective(self.W, -2.0 * self.W @ u_rl)
-        levels = self._levels(self.filter_barriers(), base.context, u_prev)
+        ctx = base.feedback_context if hasattr(base, "feedback_context") else base.context
+        levels = self._levels(self.filter_barriers(), ctx, u_prev)
         shapes = tuple(LevelShape.of(level) for level in levels)
         # a fresh QP every time: no warm start survives, so a seed (or a pickle) fixes
         # the rollout bit for bit
