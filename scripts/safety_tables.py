@@ -19,6 +19,11 @@ from pathlib import Path
 KINDS = ("obstacle", "actuation_index", "joint_limits")
 
 
+def fmt(value: float) -> str:
+    """A barrier value: 4 decimals, or scientific below 1e-3 (so +0.0000 never hides 3e-6)."""
+    return f"{value:+.1e}" if abs(value) < 1e-3 else f"{value:+.4f}"
+
+
 def falsify_table(data: dict) -> str:
     """Markdown summary of a ``falsify.json``: per env and mode, then per adversary."""
     runs, summary = data["runs"], data["summary"]
@@ -34,8 +39,8 @@ def falsify_table(data: dict) -> str:
         low = {k: min(r["min_barrier"][k] for r in rows) for k in KINDS}
         lines.append(
             f"| {env} | {mode} | {len(rows)} | {sum(r['steps'] for r in rows)} | "
-            f"{low['obstacle']:+.4f} | {low['actuation_index']:+.4f} | "
-            f"{low['joint_limits']:+.4f} | {sum(r['violations'] for r in rows)} | "
+            f"{fmt(low['obstacle'])} | {fmt(low['actuation_index'])} | "
+            f"{fmt(low['joint_limits'])} | {sum(r['violations'] for r in rows)} | "
             f"{sum(r['uncertified'] for r in rows)} |"
         )
     shooting = [r for r in runs if r["adversary"] == "shooting" and r["mode"] != "none"]
@@ -70,7 +75,7 @@ def falsify_table(data: dict) -> str:
                 continue
             low = min(min(r["min_barrier"].values()) for r in rows)
             viol = sum(r["violations"] for r in rows)
-            cells.append(f"{low:+.4f}" + (f" ({viol} viol.)" if viol else ""))
+            cells.append(fmt(low) + (f" ({viol} viol.)" if viol else ""))
         lines.append(f"| {adv} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -91,7 +96,7 @@ def permissiveness_table(data: dict) -> str:
         rungs = ", ".join(f"{k} {v}" for k, v in agg.get("rung_counts", {}).items() if v)
         lines.append(
             f"| {policy} | {filt} | {agg['success_rate']:.2f} | {agg['mean_return']:.1f} | "
-            f"{agg['min_barrier']:+.4f} | {agg.get('intervention_rate', 0.0):.3f} | "
+            f"{fmt(agg['min_barrier'])} | {agg.get('intervention_rate', 0.0):.3f} | "
             f"{agg.get('mean_relative_correction', 0.0):.4f} | "
             f"{agg.get('uncertified_steps', '-')} | {rungs or '-'} |"
         )
