@@ -198,11 +198,12 @@ class _SubstepProbe:
 
 def _substep_minima(base, checker, x: np.ndarray, u: np.ndarray) -> np.ndarray:
     """Every barrier's minimum over the substeps of one env step from x with u."""
-    n_sub = max(1, int(np.ceil(base.dt / base.model.max_substep - 1e-9)))
+    plant = getattr(base, "plant", base.model)  # the simulated vehicle (and its current)
+    n_sub = max(1, int(np.ceil(base.dt / plant.max_substep - 1e-9)))
     h = base.dt / n_sub
     lowest = np.full(len(base.barrier_names), np.inf)
     for _ in range(n_sub):
-        x = base.model.step(x, u, h)
+        x = plant.step(x, u, h)
         lowest = np.minimum(lowest, checker.barrier_values(x))
     return lowest
 
