@@ -2,8 +2,9 @@ r"""Write the measured tables of ``docs/safety.md`` from fresh benchmark runs.
 
     python benchmarks/falsify_filter.py --seeds 5 --steps 300 --out runs/falsify
     python benchmarks/filter_permissiveness.py --seeds 10 --steps 600 --out runs/permissiveness.json
+    python benchmarks/filter_robustness.py --seeds 3 --steps 200 --out runs/robustness
     python scripts/safety_tables.py --falsify runs/falsify/falsify.json \
-        --permissiveness runs/permissiveness.json
+        --permissiveness runs/permissiveness.json --robustness runs/robustness/robustness.json
 
 Each table replaces the block between ``<!-- NAME:begin -->`` and ``<!-- NAME:end -->``
 in the document, so no number there is copied by hand.
@@ -103,28 +104,63 @@ def permissiveness_table(data: dict) -> str:
     return "\n".join(lines)
 
 
-def replace_block(text: str, name: str, body: str) -> str:
-    """Replace the marked block ``name`` of ``text`` by ``body``."""
+def robustness_table(data: dict) -> str:
+    """Markdown table of a ``filter_robustness.py`` run."""
+    m = data["robust_margins"]
+    lines = [
+        f"Reach, {data['seeds']} seeded episodes of {data['steps']} steps per policy; robust "
+        f"margins: obstacle {m['obstacle']} m, actuation index {m['actuation_index']}, joint "
+        f"limits {m['joint_limits']} rad. Adversaries: bang_bang, toward_nearest, pump.",
+        "",
+        "| condition | margins | reference: min h | reference: violating steps | reference: "
+        "intervention rate | adversaries: min h | adversaries: violating steps |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in data["rows"]:
+        ref, adv = r["reference"], r["adversaries"]
+        lines.append(
+            f"| {r['condition']} | {r['margins']} | {fmt(ref['min_barrier'])} | "
+            f"{ref['violations']} | {ref['intervention_rate']:.3f} | {fmt(adv['min_barrier'])} | "
+            f"{adv['violations']} of {adv['steps']} |"
+        )
+    return "\n".join(lines)
+
+
+def replace_block(text: str, name: str, body: str) -> tuple[str, bool]:
+    """Replace the marked block ``name`` of ``text`` by ``body``; whether it was there."""
     pattern = re.compile(rf"(<!-- {name}:begin -->\n).*?(<!-- {name}:end -->)", re.S)
     if not pattern.search(text):
-        raise SystemExit(f"no <!-- {name}:begin/end --> block in the document")
-    return pattern.sub(lambda m: m.group(1) + body + "\n" + m.group(2), text)
+        return text, False
+    return pattern.sub(lambda m: m.group(1) + body + "\n" + m.group(2), text), True
 
 
 def main() -> None:
-    """Parse the arguments and rewrite the document."""
+    """Parse the arguments and rewrite the documents."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--falsify", type=Path)
     parser.add_argument("--permissiveness", type=Path)
-    parser.add_argument("--doc", type=Path, default=Path("docs/safety.md"))
+    parser.add_argument("--robustness", type=Path)
+    parser.add_argument(
+        "--doc", type=Path, nargs="+", default=[Path("docs/safety.md"), Path("README.md")]
+    )
     args = parser.parse_args()
-    text = args.doc.read_text()
+    blocks = {}
     if args.falsify:
-        text = replace_block(text, "falsifier", falsify_table(json.loads(args.falsify.read_text())))
+        blocks["falsifier"] = falsify_table(json.loads(args.falsify.read_text()))
     if args.permissiveness:
-        perm = json.loads(args.permissiveness.read_text())
-        text = replace_block(text, "permissiveness", permissiveness_table(perm))
-    args.doc.write_text(text)
+        blocks["permissiveness"] = permissiveness_table(json.loads(args.permissiveness.read_text()))
+    if args.robustness:
+        blocks["robustness"] = robustness_table(json.loads(args.robustness.read_text()))
+    found = dict.fromkeys(blocks, False)
+    for doc in args.doc:
+        text = doc.read_text()
+        for name, body in blocks.items():
+            text, hit = replace_block(text, name, body)
+            found[name] |= hit
+        doc.write_text(text)
+    missing = [name for name, hit in found.items() if not hit]
+    if missing:
+        raise SystemExit(f"no <!-- NAME:begin/end --> block for {missing} in {args.doc}")
 
 
 if __name__ == "__main__":
