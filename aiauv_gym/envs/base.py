@@ -8,12 +8,16 @@ obstacles are drawn (:meth:`AIAUVBaseEnv._sample_episode`), which reward terms i
 pays (:meth:`AIAUVBaseEnv._reward_terms`) and, optionally, what disturbance acts on
 the vehicle (:meth:`AIAUVBaseEnv._disturb`).
 
-Input bounds: the action ``a`` in ``[-1, 1]^15`` is scaled to the commanded input
-``u_cmd = u_max a`` (``u_max`` = the model's ``input_limit``, 50 N / 50 N m), and the
-applied input is ``u = clip(u_cmd, u_prev - du_max, u_prev + du_max)`` clipped into
-``[-u_max, u_max]``, with ``du_max = rate_limit * dt`` [N per step]. This is the very
-box of :meth:`aiauv_gym.control.hierarchy.HierarchicalQP.box`, so an input chosen by
-a QP with the same ``u_max`` and ``du_max`` passes unchanged.
+Input bounds: the action becomes a commanded input ``u_cmd`` through the action
+interface chosen with ``action_mode`` (:mod:`aiauv_gym.envs.actions`: ``"inputs"``,
+``"input_rates"``, ``"task"``), and the applied input is ``u_cmd`` clipped into the box
+``[max(-u_max, u_prev - du_max), min(u_max, u_prev + du_max)]`` (``u_max`` = the
+model's ``input_limit``, 50 N / 50 N m; ``du_max = rate_limit * dt`` [N per step]).
+:meth:`AIAUVBaseEnv.scale_action` is the one place where an action becomes
+``(u_cmd, u)``, and :meth:`AIAUVBaseEnv.step` applies exactly that ``u`` (or the
+input given to :meth:`AIAUVBaseEnv.set_next_input`). The box is the very box of
+:meth:`aiauv_gym.control.hierarchy.HierarchicalQP.box`, so an input chosen by a QP
+with the same ``u_max`` and ``du_max`` passes unchanged.
 """
 
 from __future__ import annotations
@@ -33,6 +37,7 @@ from aiauv_gym.control.barriers import (
     SphereObstacleBarrier,
 )
 from aiauv_gym.control.context import ControlContext, build_context
+from aiauv_gym.envs.actions import ACTION_MODES, make_action_interface
 from aiauv_gym.errors import ConfigurationError, InputShapeError, NonFiniteError
 from aiauv_gym.model import AIAUV
 from aiauv_gym.model.rotations import attitude_error_quaternion, quat_multiply, rot_to_quat
@@ -92,6 +97,15 @@ class AIAUVBaseEnv(gym.Env):
         max_joint_angle: Valid domain: |theta_i| <= this [rad].
         max_speed: Valid domain: every entry of zeta at most this [m/s, rad/s].
         max_distance: Valid domain: base within this distance of its start [m].
+        action_mode: What the action means, one of :data:`ACTION_MODES`
+            (:mod:`aiauv_gym.envs.actions`): ``"task"`` (default; end-effector
+            set-point offsets tracked by the CLF-ECBF QP controller), ``"inputs"``
+            (thruster forces and joint torques) or ``"input_rates"`` (their changes).
+        task_position_step: ``"task"`` mode: set-point offset at ``a = 1`` [m].
+        task_attitude_step: ``"task"`` mode: attitude offset at ``a = 1`` [rad].
+        task_barriers: ``"task"`` mode: the QP holds the env's barriers.
+        correction_penalty: ``"task"`` mode with barriers: weight of the reward term
+            ``qp_correction = -w ||(u - u_nom) / u_max||^2``.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
@@ -109,6 +123,11 @@ class AIAUVBaseEnv(gym.Env):
         max_joint_angle: float = 2.0,
         max_speed: float = 20.0,
         max_distance: float = 20.0,
+        action_mode: str = "task",
+        task_position_step: float = 0.1,
+        task_attitude_step: float = 0.2,
+        task_barriers: bool = True,
+        correction_penalty: float = 0.1,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ConfigurationError(
@@ -134,11 +153,25 @@ class AIAUVBaseEnv(gym.Env):
         self.max_joint_angle = float(max_joint_angle)
         self.max_speed = float(max_speed)
         self.max_distance = float(max_distance)
+        # observation scale of each barrier value: obstacle [m], actuation index, joints [rad]
+        n_j = self.model.n_joints
+        self._barrier_scale = np.array([0.5, 0.2] + [0.5] * (2 * n_j))
         self._static_barriers: list[Barrier] = [
             ActuationIndexBarrier(self.model, self.sigma_min),
             JointLimitBarriers(self.model.params.joint_limits),
         ]
-        self.action_space = spaces.Box(-1.0, 1.0, (self.n_inputs,), np.float32)
+        if action_mode not in ACTION_MODES:
+            raise ConfigurationError(
+                f"action_mode must be one of {ACTION_MODES}, got {action_mode!r}"
+            )
+        self.action_mode = action_mode
+        self.correction_penalty = _check_weight(correction_penalty, "correction_penalty")
+        self._actions = make_action_interface(
+            self, action_mode, task_position_step, task_attitude_step, task_barriers
+        )
+        self.action_space = self._actions.space
+        self._next_input: np.ndarray | None = None
+        self._steps = 0
         self.observation_structure = self._observation_structure()
         bound = self._observation_bound()
         self.observation_space = spaces.Box(-bound, bound, dtype=np.float32)
@@ -149,8 +182,7 @@ class AIAUVBaseEnv(gym.Env):
     def _observation_structure(self) -> dict[str, int]:
         n = self.model.n_joints
         return {
-            "base_position": 3,
-            "base_quaternion": 4,
+            "gravity_direction": 3,
             "joint_angles": n,
             "base_linear_velocity": 3,
             "base_angular_velocity": 3,
@@ -158,25 +190,26 @@ class AIAUVBaseEnv(gym.Env):
             "ee_position_error": 3,
             "ee_attitude_error": 3,
             "obstacle_relative_position": 3,
+            "base_position_error": 3,
             "barrier_values": 1 + 1 + 2 * n,
             "previous_input": self.n_inputs,
         }
 
     def _observation_bound(self) -> np.ndarray:
         """Symmetric bound of every observation entry; observations are clipped to it."""
-        far = self.max_distance + 100.0
+        far = self.max_distance + 10.0
         per_block = {
-            "base_quaternion": 1.0,
             "joint_angles": self.max_joint_angle,
             "base_linear_velocity": self.max_speed,
             "base_angular_velocity": self.max_speed,
             "joint_velocities": self.max_speed,
-            "ee_attitude_error": 1.0,
-            "previous_input": 1.0,
+            "ee_position_error": far,
+            "obstacle_relative_position": far,
+            "base_position_error": far,
         }
         return np.concatenate(
             [
-                np.full(size, per_block.get(name, far), dtype=np.float32)
+                np.full(size, per_block.get(name, 1.0), dtype=np.float32)
                 for name, size in self.observation_structure.items()
             ]
         )
@@ -233,6 +266,11 @@ class AIAUVBaseEnv(gym.Env):
         """Time since reset [s]."""
         return self._t
 
+    @property
+    def step_count(self) -> int:
+        """Steps since reset."""
+        return self._steps
+
     # --------------------------------------------------------------- reset
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Start an episode.
@@ -256,6 +294,7 @@ class AIAUVBaseEnv(gym.Env):
             )
         spec, ctx, barriers = self._sample_valid_episode(options)
         self._set_episode(spec, ctx, barriers)
+        self._actions.reset()
         self._on_reset()
         if self.render_mode == "human":
             self.render()
@@ -331,6 +370,8 @@ class AIAUVBaseEnv(gym.Env):
         self._u_prev = np.zeros(self.n_inputs)
         self._healthy = True
         self._t = 0.0
+        self._steps = 0
+        self._next_input = None
         self._start_position = self._x[:3].copy()
         self._update_context(ctx)
 
@@ -344,19 +385,28 @@ class AIAUVBaseEnv(gym.Env):
     def scale_action(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Commanded and applied input for an action, without stepping.
 
+        The one place where an action becomes an input, for every ``action_mode``
+        (:mod:`aiauv_gym.envs.actions`).
+
         Returns:
-            ``(u_cmd, u)``: ``u_max * clip(action, -1, 1)`` and that input clipped into
-            the input and rate box around :attr:`last_input`. Shapes (15,).
+            ``(u_cmd, u)``: the commanded input and the input :meth:`step` applies,
+            inside the input and rate box around :attr:`last_input` [N, N m]. Shapes (15,).
         """
-        a = np.asarray(action, dtype=np.float64)
-        if a.shape != (self.n_inputs,):
-            raise InputShapeError(f"action must have shape ({self.n_inputs},), got {a.shape}")
-        if not np.all(np.isfinite(a)):
-            raise NonFiniteError(f"action contains NaN or infinite entries: {a}")
-        # np.minimum/np.maximum: same result as np.clip, a few us cheaper per call
-        u_cmd = self.input_limit * np.minimum(np.maximum(a, -1.0), 1.0)
+        return self._actions.scale(action)
+
+    def set_next_input(self, u: np.ndarray) -> None:
+        """Make the next :meth:`step` apply ``u`` instead of ``scale_action(action)[1]``.
+
+        For a safety filter; ``u`` is clipped into :meth:`input_box` (a filter that
+        respects the box is unchanged by it). Cleared by the step and by reset.
+        """
+        u = np.asarray(u, dtype=np.float64)
+        if u.shape != (self.n_inputs,):
+            raise InputShapeError(f"input must have shape ({self.n_inputs},), got {u.shape}")
+        if not np.all(np.isfinite(u)):
+            raise NonFiniteError(f"input contains NaN or infinite entries: {u}")
         lo, hi = self.input_box()
-        return u_cmd, np.minimum(np.maximum(u_cmd, lo), hi)
+        self._next_input = np.minimum(np.maximum(u, lo), hi)
 
     def input_box(self) -> tuple[np.ndarray, np.ndarray]:
         """``(lo, hi)`` of the input and rate box around :attr:`last_input` [N, N m]."""
@@ -365,8 +415,10 @@ class AIAUVBaseEnv(gym.Env):
         return lo, np.minimum(np.maximum(self._u_prev + du, -u_max), u_max)
 
     def step(self, action: np.ndarray):
-        """Apply one control period of the scaled, rate-limited input."""
+        """Apply one control period of ``scale_action(action)[1]`` (or the set next input)."""
         u_cmd, u = self.scale_action(action)
+        if self._next_input is not None:
+            u, self._next_input = self._next_input, None
         u_before = self._u_prev
         x_before = self._x
         diverged = False
@@ -376,15 +428,19 @@ class AIAUVBaseEnv(gym.Env):
             diverged = True
             self._x = x_before
         self._t += self.dt
+        self._steps += 1
         self._u_prev = u
         self._update_context()
         out_of_domain = diverged or not self._in_domain()
         self._healthy = not out_of_domain
-        terms = self._reward_terms(u, u - u_before)
-        reward = float(sum(terms.values()))
         violated = bool(np.min(self._h) < 0.0)
         terminated = out_of_domain or (self.terminate_on_violation and violated)
+        terms = self._reward_terms(u, u - u_before, terminated)
+        if self.action_mode == "task":
+            terms["qp_correction"] = -self.correction_penalty * self._actions.correction_cost()
+        reward = float(sum(terms.values()))
         info = self._info(terms)
+        info.update(self._actions.info())
         info.update(
             commanded_input=u_cmd,
             applied_input=u.copy(),
@@ -434,8 +490,8 @@ class AIAUVBaseEnv(gym.Env):
         """Draw a start state, target and obstacles with ``self.np_random``."""
         raise NotImplementedError
 
-    def _reward_terms(self, u: np.ndarray, du: np.ndarray) -> dict[str, float]:
-        """Named reward terms after a step; the reward is their sum."""
+    def _reward_terms(self, u: np.ndarray, du: np.ndarray, terminated: bool) -> dict[str, float]:
+        """Named reward terms after a step (``terminated``: the episode ends here)."""
         raise NotImplementedError
 
     def _on_reset(self) -> None:
@@ -450,16 +506,18 @@ class AIAUVBaseEnv(gym.Env):
 
     # -------------------------------------------------------- observation
     def _observation(self) -> np.ndarray:
-        x, n_c = self._x, self.model.n_config
-        rel = self._obstacles[0][0] - self._ctx.ee_position
+        x, n_c, ctx = self._x, self.model.n_config, self._ctx
+        r_t = ctx.base_rotation.T  # world -> base frame
         obs = np.concatenate(
             [
-                x[:n_c],
+                -r_t[:, 2],  # gravity direction (world -z) in the base frame
+                x[7:n_c],
                 x[n_c:],
-                self._pos_err,
-                self._att_err,
-                rel,
-                self._h,
+                r_t @ self._pos_err,
+                r_t @ -self._att_err,
+                r_t @ (self._obstacles[0][0] - ctx.ee_position),
+                r_t @ (x[:3] - self._start_position),
+                np.tanh(self._h / self._barrier_scale),
                 self._u_prev / self.input_limit,
             ]
         ).astype(np.float32)

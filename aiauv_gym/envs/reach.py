@@ -7,11 +7,19 @@ import math
 import numpy as np
 
 from aiauv_gym.envs.base import AIAUVBaseEnv, EpisodeSpec, TargetPose, _check_weight
+from aiauv_gym.errors import ConfigurationError
 
 
 def _norm(v: np.ndarray) -> float:
     """Euclidean norm of a short vector (np.linalg.norm costs microseconds per call)."""
     return math.sqrt(float(v @ v))
+
+
+def _check_scale(value: float, name: str) -> float:
+    value = float(value)
+    if not (value > 0 and math.isfinite(value)):
+        raise ConfigurationError(f"{name} must be positive and finite, got {value}")
+    return value
 
 
 class AIAUVReachEnv(AIAUVBaseEnv):
@@ -124,8 +132,15 @@ class AIAUVReachEnv(AIAUVBaseEnv):
 
     def __init__(
         self,
-        w_alive: float = 1.0,
-        w_tracking: float = 1.0,
+        w_position: float = 1.0,
+        position_scale: float = 0.3,
+        w_precision: float = 1.0,
+        precision_scale: float = 0.05,
+        w_attitude: float = 0.5,
+        attitude_scale: float = 0.1,
+        w_progress: float = 1.0,
+        progress_scale: float = 0.1,
+        progress_gamma: float = 0.99,
         attitude_weight: float = 0.5,
         w_effort: float = 0.1,
         w_rate: float = 0.1,
@@ -138,8 +153,17 @@ class AIAUVReachEnv(AIAUVBaseEnv):
         joint_noise: float = 0.15,
         **kwargs,
     ) -> None:
-        self.w_alive = _check_weight(w_alive, "w_alive")
-        self.w_tracking = _check_weight(w_tracking, "w_tracking")
+        self.w_position = _check_weight(w_position, "w_position")
+        self.position_scale = _check_scale(position_scale, "position_scale")
+        self.w_precision = _check_weight(w_precision, "w_precision")
+        self.precision_scale = _check_scale(precision_scale, "precision_scale")
+        self.w_attitude = _check_weight(w_attitude, "w_attitude")
+        self.attitude_scale = _check_scale(attitude_scale, "attitude_scale")
+        self.w_progress = _check_weight(w_progress, "w_progress")
+        self.progress_scale = _check_scale(progress_scale, "progress_scale")
+        self.progress_gamma = float(progress_gamma)
+        if not 0.0 < self.progress_gamma <= 1.0:
+            raise ConfigurationError(f"progress_gamma must be in (0, 1], got {progress_gamma}")
         self.attitude_weight = _check_weight(attitude_weight, "attitude_weight")
         self.w_effort = _check_weight(w_effort, "w_effort")
         self.w_rate = _check_weight(w_rate, "w_rate")
@@ -179,14 +203,27 @@ class AIAUVReachEnv(AIAUVBaseEnv):
             and _norm(self._att_err) < self.attitude_tolerance
         )
 
-    def _reward_terms(self, u: np.ndarray, du: np.ndarray) -> dict[str, float]:
-        err = float(_norm(self._pos_err))
-        att = float(_norm(self._att_err))
+    def _potential(self) -> float:
+        """Phi = -(||p_e - p_d|| + attitude_weight ||eps~||) / progress_scale."""
+        err = _norm(self._pos_err) + self.attitude_weight * _norm(self._att_err)
+        return -err / self.progress_scale
+
+    def _on_reset(self) -> None:
+        self._phi = self._potential()
+
+    def _reward_terms(self, u: np.ndarray, du: np.ndarray, terminated: bool) -> dict[str, float]:
+        err = _norm(self._pos_err)
+        att = _norm(self._att_err)
         rate_scale = min(self.du_max, 2.0 * self.input_limit)
         m = u.size
+        phi = 0.0 if terminated else self._potential()  # Phi(terminal) = 0 (Ng et al. 1999)
+        progress = self.w_progress * (self.progress_gamma * phi - self._phi)
+        self._phi = phi
         return {
-            "alive": self.w_alive * float(self._healthy),
-            "tracking": -self.w_tracking * (err + self.attitude_weight * att),
+            "position": self.w_position * (1.0 - math.tanh(err / self.position_scale)),
+            "precision": self.w_precision * math.exp(-((err / self.precision_scale) ** 2)),
+            "attitude": self.w_attitude * (1.0 - math.tanh(att / self.attitude_scale)),
+            "progress": progress,
             # mean of squares as a dot product (np.mean costs microseconds per call)
             "effort": -self.w_effort * float(u @ u) / (m * self.input_limit**2),
             "rate": -self.w_rate * float(du @ du) / (m * rate_scale**2),

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from aiauv_gym.envs.base import EpisodeSpec, _check_weight
-from aiauv_gym.envs.reach import AIAUVReachEnv
+from aiauv_gym.envs.reach import AIAUVReachEnv, _check_scale
 
 
 class AIAUVStationKeepingEnv(AIAUVReachEnv):
@@ -30,9 +32,9 @@ class AIAUVStationKeepingEnv(AIAUVReachEnv):
     ``observation_structure``); the target is the start pose.
 
     ## Rewards
-    ``reward = alive + tracking + base + effort + rate + success``: the reach terms, with
-    ``base = -w_base ||p_b - p_b,0||`` and success when the end-effector is within
-    tolerance and the base within ``base_tolerance`` [m].
+    The reach terms (same table) plus ``base = w_base (1 - tanh(||p_b - p_b,0|| /
+    base_scale))`` in [0, w_base] (``base_scale`` 0.3 m); success when the end-effector
+    is within tolerance and the base within ``base_tolerance`` [m].
 
     ## Cost (safe RL)
     ``info["cost"] = 1.0`` when any barrier h_k < 0, else 0.0; values in
@@ -48,7 +50,8 @@ class AIAUVStationKeepingEnv(AIAUVReachEnv):
     Every argument of :class:`~aiauv_gym.envs.reach.AIAUVReachEnv`, plus:
 
     Args:
-        w_base: Weight of the base-position term [1/m].
+        w_base: Weight of the bounded base-position term.
+        base_scale: Distance scale of the base term [m].
         base_tolerance: Base position tolerance of success [m].
         kick_probability: Chance of a velocity kick per step.
         kick_std: Standard deviation of a kick per axis [m/s], [rad/s].
@@ -62,6 +65,7 @@ class AIAUVStationKeepingEnv(AIAUVReachEnv):
     def __init__(
         self,
         w_base: float = 1.0,
+        base_scale: float = 0.3,
         base_tolerance: float = 0.1,
         kick_probability: float = 0.05,
         kick_std: float = 0.05,
@@ -69,6 +73,7 @@ class AIAUVStationKeepingEnv(AIAUVReachEnv):
         **kwargs,
     ) -> None:
         self.w_base = _check_weight(w_base, "w_base")
+        self.base_scale = _check_scale(base_scale, "base_scale")
         self.base_tolerance = float(base_tolerance)
         self.kick_probability = _check_weight(kick_probability, "kick_probability")
         self.kick_std = _check_weight(kick_std, "kick_std")
@@ -98,9 +103,9 @@ class AIAUVStationKeepingEnv(AIAUVReachEnv):
     def _success(self) -> bool:
         return super()._success() and self._base_error() < self.base_tolerance
 
-    def _reward_terms(self, u: np.ndarray, du: np.ndarray) -> dict[str, float]:
-        terms = super()._reward_terms(u, du)
+    def _reward_terms(self, u: np.ndarray, du: np.ndarray, terminated: bool) -> dict[str, float]:
+        terms = super()._reward_terms(u, du, terminated)
         success = terms.pop("success")
-        terms["base"] = -self.w_base * self._base_error()
+        terms["base"] = self.w_base * (1.0 - math.tanh(self._base_error() / self.base_scale))
         terms["success"] = success
         return terms

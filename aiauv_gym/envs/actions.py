@@ -1,0 +1,251 @@
+r"""Action interfaces of the AIAUV envs: what the agent's action means.
+
+Chosen with ``gym.make(env_id, action_mode=...)``. Every interface turns an action
+into ``(u_cmd, u)`` in one place, :meth:`ActionInterface.scale` (the env's
+:meth:`~aiauv_gym.envs.base.AIAUVBaseEnv.scale_action`): the commanded input and the
+input the env applies, inside the env's input and rate box
+
+.. math::
+    \max(-u_{\max}, u_{k-1} - \Delta u_{\max}) \le u_k
+    \le \min(u_{\max}, u_{k-1} + \Delta u_{\max}).
+
+* ``"inputs"``: ``Box(-1, 1, (15,))``, the 7 thruster forces and 8 joint torques
+  scaled by ``u_max`` (50 N, 50 N m); the env clips them into the box (with the
+  default rate bound, 5 N per step, a random action is clipped on most components).
+* ``"input_rates"``: ``Box(-1, 1, (15,))``, the change of the input scaled to the rate
+  bound, ``u_k = clip(u_{k-1} + du_max a, -u_max, u_max)``: always inside the box, so
+  the rate clip never acts.
+* ``"task"``: ``Box(-1, 1, (6,))``, an end-effector set-point offset in the base
+  frame: ``a[:3]`` moves the position set-point ``p_e + R_b (s_p a[:3])`` (``s_p`` =
+  ``task_position_step``, 0.1 m), ``a[3:]`` turns the attitude set-point by the
+  rotation vector ``R_b (s_a a[3:])`` (``s_a`` = ``task_attitude_step``, 0.2 rad) from
+  the current end-effector attitude. The thesis's hierarchical CLF-ECBF QP
+  controller (:func:`aiauv_gym.control.hierarchical_controller`; level 1: barriers
+  and the end-effector tasks, level 2: base held at its start and joint-rate
+  regulation) tracks the set-point within the input and rate box. With
+  ``task_barriers=True`` (default) its level 1 holds the env's obstacle,
+  actuation-index and joint-limit barriers, so the QP is the safety filter; the
+  same QP without barriers gives the nominal input, and
+  ``info["safety"]["correction_norm"] = ||u - u_nom||`` reports how far the
+  barriers made it depart from the command.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from aiauv_gym.control.controller import ThesisGains, hierarchical_controller, thesis_tasks
+from aiauv_gym.errors import ConfigurationError, InputShapeError, NonFiniteError
+from aiauv_gym.model.rotations import quat_multiply, rot_to_quat
+
+ACTION_MODES = ("inputs", "input_rates", "task")
+
+
+def _checked(action: Any, size: int) -> np.ndarray:
+    a = np.asarray(action, dtype=np.float64)
+    if a.shape != (size,):
+        raise InputShapeError(f"action must have shape ({size},), got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise NonFiniteError(f"action contains NaN or infinite entries: {a}")
+    # np.minimum/np.maximum: same result as np.clip, a few us cheaper per call
+    return np.minimum(np.maximum(a, -1.0), 1.0)
+
+
+def _box_clip(env: Any, u: np.ndarray) -> np.ndarray:
+    lo, hi = env.input_box()
+    return np.minimum(np.maximum(u, lo), hi)
+
+
+def rotation_vector_quaternion(r: np.ndarray) -> np.ndarray:
+    """Unit quaternion (eta, eps) of the rotation vector ``r`` [rad]. Shape (4,)."""
+    angle = math.sqrt(float(r @ r))
+    if angle < 1e-12:
+        return np.array([1.0, 0.5 * r[0], 0.5 * r[1], 0.5 * r[2]]) / math.sqrt(
+            1.0 + 0.25 * angle**2
+        )
+    return np.concatenate([[math.cos(0.5 * angle)], (math.sin(0.5 * angle) / angle) * r])
+
+
+class ActionInterface:
+    """What an action means; the base class is the ``"inputs"`` mode.
+
+    Args:
+        env: The :class:`~aiauv_gym.envs.base.AIAUVBaseEnv` it belongs to.
+    """
+
+    mode = "inputs"
+
+    def __init__(self, env: Any) -> None:
+        self.env = env
+        self.space = spaces.Box(-1.0, 1.0, (env.n_inputs,), np.float32)
+
+    def scale(self, action: Any) -> tuple[np.ndarray, np.ndarray]:
+        """``(u_cmd, u)``: ``u_max * clip(a, -1, 1)`` and that clipped into the box."""
+        u_cmd = self.env.input_limit * _checked(action, self.env.n_inputs)
+        return u_cmd, _box_clip(self.env, u_cmd)
+
+    def reset(self) -> None:
+        """Per-episode setup (after the env installed its episode)."""
+
+    def info(self) -> dict[str, Any]:
+        """Extra ``info`` entries of the last :meth:`scale`."""
+        return {}
+
+
+class InputRateAction(ActionInterface):
+    """``"input_rates"``: the action is the input change in units of ``du_max``."""
+
+    mode = "input_rates"
+
+    def __init__(self, env: Any) -> None:
+        super().__init__(env)
+        if not math.isfinite(env.du_max):
+            raise ConfigurationError("action_mode='input_rates' needs a finite rate_limit")
+
+    def scale(self, action: Any) -> tuple[np.ndarray, np.ndarray]:
+        """``u = clip(u_prev + du_max a, -u_max, u_max)``; ``u_cmd = u`` (never clipped)."""
+        a = _checked(action, self.env.n_inputs)
+        u_max = self.env.input_limit
+        u = np.minimum(np.maximum(self.env.last_input + self.env.du_max * a, -u_max), u_max)
+        return u, u.copy()
+
+
+class TaskAction(ActionInterface):
+    """``"task"``: end-effector set-point offsets tracked by the CLF-ECBF QP controller.
+
+    Args:
+        env: The env.
+        position_step: Largest set-point offset per axis [m] (``a = +-1``).
+        attitude_step: Largest attitude offset per axis [rad].
+        barriers: Hold the env's barriers in the QP (it is then the safety filter).
+    """
+
+    mode = "task"
+
+    def __init__(
+        self, env: Any, position_step: float, attitude_step: float, barriers: bool
+    ) -> None:
+        super().__init__(env)
+        for name, value in (
+            ("task_position_step", position_step),
+            ("task_attitude_step", attitude_step),
+        ):
+            if not (value > 0 and math.isfinite(value)):
+                raise ConfigurationError(f"{name} must be positive and finite, got {value}")
+        self.space = spaces.Box(-1.0, 1.0, (6,), np.float32)
+        self.position_step = float(position_step)
+        self.attitude_step = float(attitude_step)
+        self.barriers = bool(barriers)
+        self._ctrl = self._nominal = self._tasks = None
+        self._key: tuple | None = None
+        self._last: dict[str, Any] = {}
+
+    def reset(self) -> None:
+        """Build the controllers for the episode's obstacles."""
+        env = self.env
+        gains = ThesisGains(sigma_min=env.sigma_min, obstacle_margin=env.obstacle_margin)
+        obstacles = env.obstacles if self.barriers else []
+        tasks = thesis_tasks(env.model, obstacles=obstacles, gains=gains)
+        kwargs = {"u_max": env.input_limit, "du_max": env.du_max}
+        free = tasks._replace(barriers=[])
+        self._tasks = tasks
+        self._nominal = hierarchical_controller(env.model, free, **kwargs)
+        self._ctrl = hierarchical_controller(env.model, tasks, **kwargs) if self.barriers else None
+        tasks.base_position.set_reference(env.state[:3])
+        self._key = None
+        self._last = {}
+
+    def setpoint(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Position [m] and attitude quaternion set-points for a clipped action."""
+        ctx = self.env.context
+        r_b = ctx.base_rotation
+        p_sp = ctx.ee_position + r_b @ (self.position_step * a[:3])
+        dq = rotation_vector_quaternion(r_b @ (self.attitude_step * a[3:]))
+        q_sp = quat_multiply(dq, rot_to_quat(ctx.ee_rotation))
+        return p_sp, q_sp / math.sqrt(float(q_sp @ q_sp))
+
+    def scale(self, action: Any) -> tuple[np.ndarray, np.ndarray]:
+        """``(u_nom, u)``: the QP's input without and with the barriers.
+
+        Solved once per step: a second call with the same action at the same state
+        returns the stored pair (the safety filter and the env's step both call it).
+        """
+        a = _checked(action, 6)
+        env = self.env
+        key = (env.step_count, a.tobytes())
+        if key == self._key:
+            return self._last["u_cmd"].copy(), self._last["u"].copy()
+        if self._nominal is None:
+            self.reset()
+        p_sp, q_sp = self.setpoint(a)
+        self._tasks.ee_position.set_reference(p_sp)
+        self._tasks.ee_attitude.set_reference(q_sp)
+        x, u_prev = env.state, env.last_input
+        self._nominal.u_prev = u_prev
+        nominal = self._nominal.compute(x, env.time)
+        step = nominal
+        if self._ctrl is not None:
+            self._ctrl.u_prev = u_prev
+            step = self._ctrl.compute(x, env.time)
+        u_nom, u = _box_clip(env, nominal.u), _box_clip(env, step.u)
+        diff = u - u_nom
+        self._key = key
+        self._last = {
+            "u_cmd": u_nom,
+            "u": u,
+            "setpoint_position": p_sp,
+            "setpoint_quaternion": q_sp,
+            "correction_norm": math.sqrt(float(diff @ diff)),
+            "fallback_rung": int(step.qp.rung),
+            "qp_status": step.qp.status,
+        }
+        return u_nom.copy(), u.copy()
+
+    def info(self) -> dict[str, Any]:
+        """``info["task"]`` (set-points, QP status) and ``info["safety"]`` (departure)."""
+        last = self._last
+        if not last:
+            return {}
+        tol = 1e-3 * self.env.input_limit
+        out = {
+            "task": {
+                "setpoint_position": last["setpoint_position"],
+                "setpoint_quaternion": last["setpoint_quaternion"],
+                "qp_status": last["qp_status"],
+                "fallback_rung": last["fallback_rung"],
+            }
+        }
+        if self.barriers:
+            out["safety"] = {
+                "intervened": last["correction_norm"] > tol,
+                "correction_norm": last["correction_norm"],
+                "nominal_input": last["u_cmd"].copy(),
+                "applied_input": last["u"].copy(),
+                "fallback_rung": last["fallback_rung"],
+            }
+        return out
+
+    def correction_cost(self) -> float:
+        """``||(u - u_nom) / u_max||^2`` of the last step (0 without barriers)."""
+        return (self._last.get("correction_norm", 0.0) / self.env.input_limit) ** 2
+
+
+def make_action_interface(
+    env: Any,
+    mode: str,
+    task_position_step: float = 0.1,
+    task_attitude_step: float = 0.2,
+    task_barriers: bool = True,
+) -> ActionInterface:
+    """The interface of ``mode`` (one of :data:`ACTION_MODES`) for ``env``."""
+    if mode == "inputs":
+        return ActionInterface(env)
+    if mode == "input_rates":
+        return InputRateAction(env)
+    if mode == "task":
+        return TaskAction(env, task_position_step, task_attitude_step, task_barriers)
+    raise ConfigurationError(f"action_mode must be one of {ACTION_MODES}, got {mode!r}")
