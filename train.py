@@ -1,15 +1,30 @@
-"""Train PPO or SAC on an AIAUV env, with or without the CBF safety filter.
+"""Train PPO, PPO-Lagrangian or SAC on an AIAUV env, with or without the safety filter.
 
 Examples::
 
-    python train.py --quick                       # CI smoke test, PPO + filter, < 2 min
-    python train.py --algo ppo --timesteps 200000 --seed 0 --filter
-    python train.py --algo sac --no-filter --tensorboard
+    python train.py --quick                                   # CI smoke run, seconds
+    python train.py --algo ppo --filter --seed 0 --timesteps 300000 --out runs/ppo_filter_s0
+    python train.py --algo ppo_lag --no-filter --seed 0 --out runs/ppo_lag_nofilter_s0
+    python train.py --algo ppo --no-filter --eval-filter --seed 0   # filtered at deployment
+
+Defaults come from ``hyperparams/<algo>.yml`` (RL Zoo format, one entry per env id;
+``--hyperparams FILE`` picks another file), CLI options override them. The safety:
+for ``action_mode="task"`` (the env's default) the CLF-ECBF QP that tracks the
+agent's set-points holds the barriers, so ``--filter`` keeps them in the QP and
+``--no-filter`` removes them (env kwarg ``task_barriers``); for the input modes
+``--filter`` wraps :class:`aiauv_gym.wrappers.SafetyFilter`. Training runs
+``n_envs`` envs in a ``SubprocVecEnv`` under ``VecNormalize``.
 
 Writes to ``--out`` (default ``runs/<algo>_<filter|nofilter>_s<seed>``):
-``episodes.csv`` (per training episode: return, cost, interventions, length),
-``evaluations.npz`` (periodic evaluation), checkpoints, ``final_model.zip`` and,
-with ``--tensorboard``, TensorBoard logs.
+``model.zip`` and ``vecnormalize.pkl`` (load both to run the policy),
+``episodes.csv`` (one row per training episode: return, cost = violating steps,
+interventions, success), ``progress.csv`` and, if TensorBoard is installed,
+TensorBoard logs (scalars ``rollout/ep_cost_mean``, ``rollout/intervention_rate``,
+``rollout/success_rate``, ``safety/training_violations``), and ``summary.json``:
+success rate, mean return and cost on ``--eval-episodes`` seeded evaluation episodes
+(seeds from ``--eval-seed``, apart from the training seeds), the reference QP
+controller's return on the same episodes, violating steps during all of training,
+timesteps and wall time.
 """
 
 from __future__ import annotations
@@ -17,23 +32,123 @@ from __future__ import annotations
 import argparse
 import csv
 import importlib.util
+import inspect
+import json
+import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
+import numpy as np
+import torch
+import yaml
 from stable_baselines3 import PPO, SAC
-from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.logger import configure
 from stable_baselines3.common.monitor import Monitor
-from stable_baselines3.common.vec_env import DummyVecEnv
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
 from tqdm import tqdm
 
-import aiauv_gym  # noqa: F401  (registers the ids)
+from aiauv_gym.envs.base import AIAUVBaseEnv
+from aiauv_gym.errors import ConfigurationError
 from aiauv_gym.registration import register_envs
 from aiauv_gym.wrappers import SafetyFilter
+from baselines.lagrangian import CostPenaltyVecEnv, LagrangeMultiplier, LagrangianCallback
 
 register_envs()
+ROOT = Path(__file__).resolve().parent
+ALGOS = {"ppo": PPO, "ppo_lag": PPO, "sac": SAC}
+ZOO_ONLY = ("n_envs", "n_timesteps", "policy", "normalize")
+LAGRANGIAN_KEYS = ("cost_limit", "lagrangian_lr", "lagrangian_init")
+QUICK = {"n_steps": 128, "batch_size": 64, "n_epochs": 2, "learning_starts": 100}
 
 
+# ----------------------------------------------------------------- hyperparameters
+def load_hyperparams(path: Path, env_id: str) -> dict[str, Any]:
+    """The RL Zoo entry of ``env_id`` in the yml file ``path``."""
+    with open(path) as fh:
+        table = yaml.safe_load(fh)
+    if env_id not in table:
+        raise ConfigurationError(f"{path} has no entry for {env_id}; it has {sorted(table)}")
+    return dict(table[env_id])
+
+
+def _zoo_value(text: str) -> Any:
+    """Evaluate an RL Zoo string such as ``"dict(net_arch=[64, 64])"`` (no builtins)."""
+    return eval(text, {"__builtins__": {}}, {"dict": dict, "nn": torch.nn})  # noqa: S307
+
+
+def algo_kwargs(hp: dict[str, Any]) -> dict[str, Any]:
+    """Keyword arguments of the SB3 algorithm from a Zoo entry (Zoo-only keys removed)."""
+    out = {k: v for k, v in hp.items() if k not in ZOO_ONLY + LAGRANGIAN_KEYS}
+    if isinstance(out.get("policy_kwargs"), str):
+        out["policy_kwargs"] = _zoo_value(out["policy_kwargs"])
+    for key in ("learning_rate", "clip_range"):
+        value = out.get(key)
+        if isinstance(value, str) and value.startswith("lin_"):
+            start = float(value[4:])
+            out[key] = lambda progress, s=start: progress * s
+    return out
+
+
+def normalize_kwargs(hp: dict[str, Any]) -> dict[str, Any] | None:
+    """``VecNormalize`` kwargs of the Zoo key ``normalize`` (None: no normalisation)."""
+    value = hp.get("normalize", False)
+    if isinstance(value, str):
+        value = _zoo_value(value)
+    if value is True:
+        return {}
+    return dict(value) if value else None
+
+
+# -------------------------------------------------------------------------- envs
+def filter_kwargs(correction_penalty: float) -> dict[str, Any]:
+    """SafetyFilter kwargs this version of the filter takes (the correction penalty)."""
+    params = inspect.signature(SafetyFilter).parameters
+    return {"correction_penalty": correction_penalty} if "correction_penalty" in params else {}
+
+
+def build_env(
+    env_id: str,
+    env_kwargs: dict[str, Any],
+    safe: bool,
+    correction_penalty: float,
+    max_steps: int | None,
+) -> gym.Env:
+    """One env; ``safe``: the QP's barriers (task mode) or the SafetyFilter (input modes)."""
+    kwargs = dict(env_kwargs)
+    if max_steps is not None:
+        kwargs["max_episode_steps"] = max_steps
+    probe_mode = kwargs.get("action_mode", _default_action_mode(env_id))
+    if probe_mode == "task":
+        kwargs.setdefault("task_barriers", safe)
+        kwargs.setdefault("correction_penalty", correction_penalty)
+        return gym.make(env_id, **kwargs)
+    env = gym.make(env_id, **kwargs)
+    return SafetyFilter(env, **filter_kwargs(correction_penalty)) if safe else env
+
+
+def _default_action_mode(env_id: str) -> str:
+    """The registered default of ``action_mode`` (AIAUVBaseEnv's, unless the spec sets it)."""
+    spec_kwargs = gym.spec(env_id).kwargs
+    if "action_mode" in spec_kwargs:
+        return spec_kwargs["action_mode"]
+    return inspect.signature(AIAUVBaseEnv.__init__).parameters["action_mode"].default
+
+
+def env_factory(args: argparse.Namespace, safe: bool):
+    """A picklable thunk of a monitored training env."""
+    env_id, env_kwargs = args.env_id, dict(args.env_kwargs)
+    penalty, steps = args.correction_penalty, args.episode_steps
+
+    def thunk() -> gym.Env:
+        return Monitor(build_env(env_id, env_kwargs, safe, penalty, steps))
+
+    return thunk
+
+
+# --------------------------------------------------------------------- callbacks
 class TqdmBar(BaseCallback):
     """A tqdm progress bar over the training timesteps (SB3's own bar needs ``rich``)."""
 
@@ -52,164 +167,270 @@ class TqdmBar(BaseCallback):
         self.bar.close()
 
 
-class EpisodeCSV(BaseCallback):
-    """Write one row per finished training episode: return, cost, interventions."""
+class TrainingStats(BaseCallback):
+    """Per training episode: raw return, summed cost, interventions, success.
 
-    FIELDS = ("episode", "timestep", "return", "cost", "interventions", "length", "wall_s")
+    Writes ``episodes.csv`` and records, at the end of each rollout in which episodes
+    finished, the scalars ``rollout/ep_cost_mean`` (mean violating steps per episode,
+    the episode's *sum*), ``rollout/intervention_rate``, ``rollout/success_rate`` and
+    ``safety/training_violations`` (all violating steps so far).
+    """
+
+    FIELDS = (
+        "episode",
+        "timestep",
+        "return",
+        "length",
+        "cost",
+        "interventions",
+        "intervention_rate",
+        "success",
+        "wall_s",
+    )
 
     def __init__(self, path: Path):
         super().__init__()
         self.path = path
-        self._acc: list[dict[str, float]] = []
-        self._episode = 0
+        self.violations = 0
+        self.episodes = 0
+        self._recent: list[dict[str, float]] = []
         self._t0 = time.perf_counter()
 
     def _on_training_start(self) -> None:
         self._file = self.path.open("w", newline="")
         self._writer = csv.DictWriter(self._file, self.FIELDS)
         self._writer.writeheader()
-        self._acc = [self._zero() for _ in range(self.training_env.num_envs)]
-
-    @staticmethod
-    def _zero() -> dict[str, float]:
-        return {"return": 0.0, "cost": 0.0, "interventions": 0, "length": 0}
+        n = self.training_env.num_envs
+        self._cost, self._int = np.zeros(n), np.zeros(n)
 
     def _on_step(self) -> bool:
-        for i, (info, r, done) in enumerate(
-            zip(self.locals["infos"], self.locals["rewards"], self.locals["dones"], strict=True)
-        ):
-            acc = self._acc[i]
-            acc["return"] += float(r)
-            acc["cost"] += float(info.get("cost", 0.0))
-            acc["interventions"] += int(info.get("safety", {}).get("intervened", False))
-            acc["length"] += 1
+        infos, dones = self.locals["infos"], self.locals["dones"]
+        for i, (info, done) in enumerate(zip(infos, dones, strict=True)):
+            c = float(info.get("cost", 0.0))
+            self._cost[i] += c
+            self.violations += int(c > 0)
+            self._int[i] += int(info.get("safety", {}).get("intervened", False))
             if done:
-                self._episode += 1
-                self._writer.writerow(
-                    {
-                        "episode": self._episode,
-                        "timestep": self.num_timesteps,
-                        "wall_s": round(time.perf_counter() - self._t0, 2),
-                        **acc,
-                    }
-                )
-                self._file.flush()
-                self._acc[i] = self._zero()
+                self._finish(i, info)
         return True
+
+    def _finish(self, i: int, info: dict[str, Any]) -> None:
+        ep = info.get("episode", {})
+        length = int(ep.get("l", 0))
+        row = {
+            "episode": self.episodes + 1,
+            "timestep": self.num_timesteps,
+            "return": float(ep.get("r", np.nan)),
+            "length": length,
+            "cost": float(self._cost[i]),
+            "interventions": int(self._int[i]),
+            "intervention_rate": float(self._int[i]) / max(length, 1),
+            "success": int(bool(info.get("is_success", False))),
+            "wall_s": round(time.perf_counter() - self._t0, 2),
+        }
+        self.episodes += 1
+        self._writer.writerow(row)
+        self._recent.append(row)
+        self._cost[i] = self._int[i] = 0.0
+
+    def _on_rollout_end(self) -> None:
+        self._file.flush()
+        self.logger.record("safety/training_violations", self.violations)
+        if not self._recent:
+            return
+        for key, name in (
+            ("cost", "rollout/ep_cost_mean"),
+            ("intervention_rate", "rollout/intervention_rate"),
+            ("success", "rollout/success_rate"),
+        ):
+            self.logger.record(name, float(np.mean([r[key] for r in self._recent])))
+        self._recent = []
 
     def _on_training_end(self) -> None:
         self._file.close()
 
 
-def make_env(env_id: str, use_filter: bool, max_steps: int | None):
-    """Factory of a monitored (and optionally filtered) env."""
+# -------------------------------------------------------------------- evaluation
+def rollout(env: gym.Env, act, seeds: list[int]) -> dict[str, Any]:
+    """Episodes seeded ``seeds`` with ``act(obs, start) -> action``; per-episode metrics."""
+    out: dict[str, list] = {"return": [], "success": [], "cost": [], "intervention_rate": []}
+    for seed in seeds:
+        obs, _ = env.reset(seed=seed)
+        ret, cost, ints, n, start = 0.0, 0.0, 0, 0, True
+        while True:
+            obs, r, term, trunc, info = env.step(act(obs, start))
+            ret, cost, n, start = ret + float(r), cost + info["cost"], n + 1, False
+            ints += int(info.get("safety", {}).get("intervened", False))
+            if term or trunc:
+                break
+        out["return"].append(ret)
+        out["success"].append(float(info["is_success"]))
+        out["cost"].append(cost)
+        out["intervention_rate"].append(ints / n)
+    return out
 
-    def thunk():
-        kwargs = {} if max_steps is None else {"max_episode_steps": max_steps}
-        env = gym.make(env_id, **kwargs)
-        if use_filter:
-            env = SafetyFilter(env)
-        return Monitor(env, info_keywords=("cost",))
 
-    return thunk
+def evaluate_model(model, vecnorm: VecNormalize | None, env: gym.Env, seeds: list[int]):
+    """The trained policy, deterministic, observations normalised with the frozen stats."""
+
+    def act(obs, start):
+        o = vecnorm.normalize_obs(obs[None]) if vecnorm is not None else obs[None]
+        return model.predict(o, deterministic=True)[0][0]
+
+    return rollout(env, act, seeds)
 
 
+def evaluate_reference(args: argparse.Namespace, seeds: list[int]) -> dict[str, Any]:
+    """The hierarchical CLF-ECBF QP controller (inputs mode, no filter) on ``seeds``."""
+    from baselines.policies import ReferencePolicy
+
+    kwargs = {**args.env_kwargs, "action_mode": "inputs"}
+    kwargs.pop("task_barriers", None)
+    env = build_env(args.env_id, kwargs, False, 0.0, args.episode_steps)
+    policy = ReferencePolicy(env, "hierarchical")
+    return rollout(env, lambda obs, start: policy.act(obs, 0, start), seeds)
+
+
+def _mean(values: list[float]) -> float:
+    return float(np.mean(values)) if values else float("nan")
+
+
+# -------------------------------------------------------------------------- main
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    """Command-line options."""
+    """Command-line options (``None`` means: the hyperparameter file's value)."""
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--algo", choices=("ppo", "sac"), default="ppo")
+    p.add_argument("--algo", choices=tuple(ALGOS), default="ppo")
     p.add_argument("--env-id", default="aiauv_gym/AIAUVReach-v0")
-    p.add_argument(
-        "--filter",
-        dest="filter",
-        action="store_true",
-        default=True,
-        help="train under the safety filter (default)",
-    )
+    p.add_argument("--filter", dest="filter", action="store_true", default=True,
+                   help="train under the safety filter (default)")  # fmt: skip
     p.add_argument("--no-filter", dest="filter", action="store_false")
+    p.add_argument("--eval-filter", dest="eval_filter", action="store_true", default=None,
+                   help="evaluate with the filter (default: as trained)")  # fmt: skip
+    p.add_argument("--no-eval-filter", dest="eval_filter", action="store_false")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--timesteps", type=int, default=200_000)
-    p.add_argument("--n-envs", type=int, default=1)
-    p.add_argument(
-        "--episode-steps",
-        type=int,
-        default=None,
-        help="override max_episode_steps (default: the registered 600)",
-    )
-    p.add_argument("--eval-freq", type=int, default=10_000)
-    p.add_argument("--eval-episodes", type=int, default=3)
-    p.add_argument("--checkpoint-freq", type=int, default=50_000)
-    p.add_argument(
-        "--tensorboard",
-        action="store_true",
-        help="write TensorBoard logs (needs the [tensorboard] extra)",
-    )
-    p.add_argument("--quick", action="store_true", help="tiny smoke run (< 2 min)")
+    p.add_argument("--timesteps", type=int, default=None, help="default: n_timesteps of the yml")
+    p.add_argument("--n-envs", type=int, default=None, help="default: n_envs of the yml")
+    p.add_argument("--hyperparams", type=Path, default=None,
+                   help="RL Zoo yml (default hyperparams/<algo>.yml)")  # fmt: skip
+    p.add_argument("--env-kwargs", type=json.loads, default={},
+                   help='JSON dict for gym.make, e.g. \'{"action_mode": "inputs"}\'')  # fmt: skip
+    p.add_argument("--correction-penalty", type=float, default=0.1,
+                   help="weight of ||(u_safe - u_rl)/u_max||^2 in the reward")  # fmt: skip
+    p.add_argument("--episode-steps", type=int, default=None,
+                   help="override max_episode_steps (default: the registered 600)")  # fmt: skip
+    p.add_argument("--eval-episodes", type=int, default=20)
+    p.add_argument("--eval-seed", type=int, default=100_000,
+                   help="first evaluation seed (training uses seed .. seed + n_envs)")  # fmt: skip
+    p.add_argument("--no-reference", action="store_true", help="skip the reference controller")
+    p.add_argument("--quick", action="store_true", help="CI smoke run (seconds)")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--out", type=Path, default=None)
     args = p.parse_args(argv)
-    if args.tensorboard and importlib.util.find_spec("tensorboard") is None:
-        p.error("--tensorboard needs TensorBoard: pip install -e '.[tensorboard]'")
     if args.quick:
-        args.timesteps, args.episode_steps = 1024, 64
-        args.eval_freq, args.eval_episodes, args.checkpoint_freq = 256, 1, 256
+        args.timesteps = args.timesteps or 512
+        args.episode_steps = args.episode_steps or 64
+        args.n_envs = args.n_envs or 1
+        args.eval_episodes = min(args.eval_episodes, 2)
+    if args.eval_filter is None:
+        args.eval_filter = args.filter
     return args
 
 
-def build_model(args: argparse.Namespace, env, out: Path):
-    """The SB3 model for ``args.algo``."""
-    tb = str(out / "tb") if args.tensorboard else None
-    if args.algo == "ppo":
-        n_steps = 128 if args.quick else 2048
-        return PPO(
-            "MlpPolicy",
-            env,
-            n_steps=n_steps,
-            batch_size=64,
-            seed=args.seed,
-            tensorboard_log=tb,
-            verbose=0,
-        )
-    return SAC(
-        "MlpPolicy",
-        env,
-        learning_starts=100 if args.quick else 1000,
-        seed=args.seed,
-        tensorboard_log=tb,
-        verbose=0,
-    )
+def make_vec_env(args: argparse.Namespace, n_envs: int):
+    """``n_envs`` training envs (subprocesses when more than one), seeded from ``--seed``."""
+    thunks = [env_factory(args, args.filter) for _ in range(n_envs)]
+    venv = SubprocVecEnv(thunks) if n_envs > 1 else DummyVecEnv(thunks)
+    venv.seed(args.seed)
+    return venv
 
 
 def main(argv: list[str] | None = None) -> Path:
-    """Train and return the output folder."""
+    """Train, evaluate, write ``summary.json``; returns the output folder."""
     args = parse_args(argv)
+    hp_file = args.hyperparams or ROOT / "hyperparams" / f"{args.algo}.yml"
+    hp = load_hyperparams(hp_file, args.env_id)
+    timesteps = int(args.timesteps or hp.get("n_timesteps", 300_000))
+    n_envs = int(args.n_envs or hp.get("n_envs", 1))
     tag = f"{args.algo}_{'filter' if args.filter else 'nofilter'}_s{args.seed}"
-    out = args.out or Path("runs") / (tag + ("_quick" if args.quick else ""))
+    out = args.out or ROOT / "runs" / (tag + ("_quick" if args.quick else ""))
     out.mkdir(parents=True, exist_ok=True)
-    factory = make_env(args.env_id, args.filter, args.episode_steps)
-    env = DummyVecEnv([factory for _ in range(args.n_envs)])
-    env.seed(args.seed)
-    eval_env = DummyVecEnv([factory])
-    eval_env.seed(args.seed + 10_000)
-    model = build_model(args, env, out)
-    callbacks = [
-        EpisodeCSV(out / "episodes.csv"),
-        EvalCallback(
-            eval_env,
-            n_eval_episodes=args.eval_episodes,
-            eval_freq=args.eval_freq,
-            log_path=str(out),
-            best_model_save_path=str(out),
-            verbose=0,
-        ),
-        CheckpointCallback(args.checkpoint_freq, str(out / "checkpoints"), name_prefix=tag),
-    ]
+
+    venv = make_vec_env(args, n_envs)
+    callbacks: list[BaseCallback] = [TrainingStats(out / "episodes.csv")]
+    multiplier = None
+    if args.algo == "ppo_lag":
+        multiplier = LagrangeMultiplier(
+            hp.get("cost_limit", 1.0), hp.get("lagrangian_lr", 0.05), hp.get("lagrangian_init", 0.0)
+        )
+        venv = CostPenaltyVecEnv(venv, multiplier)
+        callbacks.append(LagrangianCallback(multiplier))
+    norm = normalize_kwargs(hp)
+    vecnorm = VecNormalize(venv, **norm) if norm is not None else None
+    kwargs = algo_kwargs(hp)
+    if args.quick:
+        kwargs.update(
+            {k: v for k, v in QUICK.items() if k in inspect.signature(ALGOS[args.algo]).parameters}
+        )
+    model = ALGOS[args.algo](
+        hp.get("policy", "MlpPolicy"), vecnorm or venv, seed=args.seed, verbose=0, **kwargs
+    )
+    formats = ["csv"] + (["tensorboard"] if importlib.util.find_spec("tensorboard") else [])
+    model.set_logger(configure(str(out), formats))
     if not args.no_progress:
-        callbacks.append(TqdmBar(args.timesteps))
+        callbacks.append(TqdmBar(timesteps))
+
     t0 = time.perf_counter()
-    model.learn(args.timesteps, callback=callbacks)
-    model.save(out / "final_model")
-    print(f"trained {args.timesteps} steps in {time.perf_counter() - t0:.1f} s -> {out}")
+    model.learn(timesteps, callback=callbacks)
+    train_time = time.perf_counter() - t0
+    model.save(out / "model")
+    if vecnorm is not None:
+        vecnorm.save(str(out / "vecnormalize.pkl"))
+        vecnorm.training = False
+    stats = callbacks[0]
+    venv.close()
+
+    seeds = list(range(args.eval_seed, args.eval_seed + args.eval_episodes))
+    eval_env = build_env(
+        args.env_id, args.env_kwargs, args.eval_filter, args.correction_penalty, args.episode_steps
+    )
+    ev = evaluate_model(model, vecnorm, eval_env, seeds)
+    ref = None if args.no_reference else evaluate_reference(args, seeds)
+    summary = {
+        "algo": args.algo,
+        "env_id": args.env_id,
+        "env_kwargs": args.env_kwargs,
+        "action_mode": eval_env.unwrapped.action_mode,
+        "filter": args.filter,
+        "eval_filter": args.eval_filter,
+        "seed": args.seed,
+        "timesteps": int(model.num_timesteps),
+        "n_envs": n_envs,
+        "wall_time_s": round(train_time, 2),
+        "steps_per_second": round(model.num_timesteps / train_time, 1),
+        "training_episodes": stats.episodes,
+        "training_violations": int(stats.violations),
+        "eval_episodes": len(seeds),
+        "eval_seeds": [seeds[0], seeds[-1]] if seeds else [],
+        "success_rate": _mean(ev["success"]),
+        "mean_return": _mean(ev["return"]),
+        "std_return": float(np.std(ev["return"])) if seeds else float("nan"),
+        "mean_cost": _mean(ev["cost"]),
+        "intervention_rate": _mean(ev["intervention_rate"]),
+        "reference_return": None if ref is None else _mean(ref["return"]),
+        "reference_success_rate": None if ref is None else _mean(ref["success"]),
+        "lagrange_multiplier": None if multiplier is None else multiplier.value,
+        "hyperparams_file": str(hp_file),
+        "command": " ".join(
+            [Path(sys.argv[0]).name, *(argv if argv is not None else sys.argv[1:])]
+        ),
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    print(
+        f"{tag}: {summary['timesteps']} steps in {train_time:.0f} s "
+        f"({summary['steps_per_second']} steps/s), training violations "
+        f"{summary['training_violations']}, eval success {summary['success_rate']:.2f}, "
+        f"return {summary['mean_return']:.1f} (reference {summary['reference_return']}) -> {out}"
+    )
     return out
 
 

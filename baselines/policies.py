@@ -2,10 +2,11 @@
 
 * :class:`ReferencePolicy`: the CLF-ECBF QP controller of :mod:`aiauv_gym.control`
   (hierarchical, Algorithm 1, or the N-task QP) driving the end-effector to the
-  env's target. It reads everything it needs from the observation (the state x is
-  its first 29 entries; target, obstacle and previous input follow), so it works on
-  single envs and on any VecEnv, and
+  env's target. It reads the state, target, obstacle and previous input from the env
+  it was given (a single env or a ``DummyVecEnv``, whose i-th env serves the i-th
+  observation of a batch), and
   ``stable_baselines3.common.evaluation.evaluate_policy`` scores it like an agent.
+  The actions it returns are inputs / 50 (``action_mode="inputs"``).
 * :class:`RandomPolicy` and :class:`ZeroPolicy`.
 """
 
@@ -22,7 +23,6 @@ from aiauv_gym.control.controller import (
 )
 from aiauv_gym.errors import ConfigurationError
 from aiauv_gym.model import AIAUV
-from aiauv_gym.model.rotations import quat_multiply, rot_to_quat
 
 KINDS = ("hierarchical", "n_task")
 
@@ -62,31 +62,25 @@ class ReferencePolicy:
         self.margin = float(base.obstacle_margin)
         self.sigma_min = float(base.sigma_min)
         self.layout = _Layout(base.observation_structure)
+        self._envs = [e.unwrapped for e in env.envs] if hasattr(env, "envs") else [base]
         self.n_state = self.model.n_state
         self._slots: list[dict[str, Any] | None] = []
         self.last_steps: list[Any] = []
 
     # ------------------------------------------------------------ decode
-    def _decode(self, obs: np.ndarray) -> dict[str, Any]:
-        """State, target, obstacle and previous input from one observation."""
-        lay = self.layout
-        obs = np.asarray(obs, dtype=np.float64)
-        x = obs[: self.n_state].copy()
-        x[3:7] /= np.linalg.norm(x[3:7])
-        pose = self.model.end_effector_pose(x[: self.model.n_config])
-        p_e, r_e = pose[:3, 3], pose[:3, :3]
-        eps = obs[lay["ee_attitude_error"]]
-        q_err = np.concatenate([[np.sqrt(max(0.0, 1.0 - eps @ eps))], eps])
-        q_d = quat_multiply(q_err, rot_to_quat(r_e))
-        rel = obs[lay["obstacle_relative_position"]]
-        h_obs = obs[lay["barrier_values"]][0]
-        radius = max(float(np.linalg.norm(rel) - h_obs - self.margin), 1e-3)
+    def _decode(self, obs: np.ndarray, index: int = 0) -> dict[str, Any]:
+        """State, target, obstacle and previous input of the ``index``-th env."""
+        if index >= len(self._envs):
+            raise ConfigurationError(
+                f"ReferencePolicy holds {len(self._envs)} envs, not {index + 1}"
+            )
+        base = self._envs[index]
         return {
-            "x": x,
-            "target_position": p_e - obs[lay["ee_position_error"]],
-            "target_quaternion": q_d / np.linalg.norm(q_d),
-            "obstacle": (p_e + rel, radius),
-            "u_prev": obs[lay["previous_input"]] * self.input_limit,
+            "x": base.state,
+            "target_position": base.target.position,
+            "target_quaternion": base.target.quaternion,
+            "obstacle": base.obstacles[0],
+            "u_prev": base.last_input,
         }
 
     def _controller(self, obstacle: tuple[np.ndarray, float]):
@@ -107,7 +101,7 @@ class ReferencePolicy:
 
     def act(self, obs: np.ndarray, index: int = 0, episode_start: bool = False) -> np.ndarray:
         """Input (scaled to an action in [-1, 1]) for one observation."""
-        data = self._decode(obs)
+        data = self._decode(obs, index)
         slot = self._slot(index, data, episode_start)
         tasks, ctrl = slot["tasks"], slot["ctrl"]
         tasks.ee_position.set_reference(data["target_position"])

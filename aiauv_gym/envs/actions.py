@@ -38,11 +38,24 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
+from aiauv_gym.control.barriers import JointLimitBarriers
 from aiauv_gym.control.controller import ThesisGains, hierarchical_controller, thesis_tasks
 from aiauv_gym.errors import ConfigurationError, InputShapeError, NonFiniteError
 from aiauv_gym.model.rotations import quat_multiply, rot_to_quat
 
 ACTION_MODES = ("inputs", "input_rates", "task")
+
+TASK_JOINT_GAINS = (1.0, 2.0)
+"""ECBF gains (k_0, k_1) of the task QP's joint-limit rows (poles -1, -1)."""
+TASK_JOINT_TIGHTENING = 0.05
+"""The task QP's joint-limit rows hold h >= this [rad].
+
+With the thesis's gains (3, 4) and 1e-3, uniform-random and bang-bang set-point
+offsets crossed the joint limits by up to 9 mrad (24 violating steps in 3000;
+with 0.05 rad still 46 mrad): the plain ECBF rows ignore the rate bound. With these
+values the same 3600 steps had none (lowest joint margin +0.084 rad;
+``docs/results.md``). Measured, not a guarantee.
+"""
 
 
 def _checked(action: Any, size: int) -> np.ndarray:
@@ -90,6 +103,10 @@ class ActionInterface:
 
     def reset(self) -> None:
         """Per-episode setup (after the env installed its episode)."""
+
+    def clipped(self, u_cmd: np.ndarray, u: np.ndarray) -> bool:
+        """Whether the env's input and rate box changed the commanded input."""
+        return bool(np.max(np.abs(u - u_cmd)) > 1e-9)
 
     def info(self) -> dict[str, Any]:
         """Extra ``info`` entries of the last :meth:`scale`."""
@@ -150,6 +167,11 @@ class TaskAction(ActionInterface):
         gains = ThesisGains(sigma_min=env.sigma_min, obstacle_margin=env.obstacle_margin)
         obstacles = env.obstacles if self.barriers else []
         tasks = thesis_tasks(env.model, obstacles=obstacles, gains=gains)
+        joints = JointLimitBarriers(
+            env.model.params.joint_limits, gains=TASK_JOINT_GAINS, tightening=TASK_JOINT_TIGHTENING
+        )
+        others = [b for b in tasks.barriers if not isinstance(b, JointLimitBarriers)]
+        tasks = tasks._replace(barriers=[*others, joints])
         kwargs = {"u_max": env.input_limit, "du_max": env.du_max}
         free = tasks._replace(barriers=[])
         self._tasks = tasks
@@ -193,6 +215,7 @@ class TaskAction(ActionInterface):
             step = self._ctrl.compute(x, env.time)
         u_nom, u = _box_clip(env, nominal.u), _box_clip(env, step.u)
         diff = u - u_nom
+        gap = step.u - u
         self._key = key
         self._last = {
             "u_cmd": u_nom,
@@ -202,8 +225,13 @@ class TaskAction(ActionInterface):
             "correction_norm": math.sqrt(float(diff @ diff)),
             "fallback_rung": int(step.qp.rung),
             "qp_status": step.qp.status,
+            "box_clipped": bool(np.max(np.abs(gap)) > 1e-9),
         }
         return u_nom.copy(), u.copy()
+
+    def clipped(self, u_cmd: np.ndarray, u: np.ndarray) -> bool:
+        """Whether the QP's input needed the env's box (its own box is the same)."""
+        return bool(self._last.get("box_clipped", False))
 
     def info(self) -> dict[str, Any]:
         """``info["task"]`` (set-points, QP status) and ``info["safety"]`` (departure)."""

@@ -444,7 +444,7 @@ class AIAUVBaseEnv(gym.Env):
         info.update(
             commanded_input=u_cmd,
             applied_input=u.copy(),
-            input_clipped=bool(np.max(np.abs(u - u_cmd)) > 1e-9),
+            input_clipped=self._actions.clipped(u_cmd, u),
             out_of_domain=out_of_domain,
             diverged=diverged,
         )

@@ -140,7 +140,7 @@ class AIAUVReachEnv(AIAUVBaseEnv):
         attitude_scale: float = 0.1,
         w_progress: float = 1.0,
         progress_scale: float = 0.1,
-        progress_gamma: float = 0.99,
+        progress_gamma: float = 1.0,
         attitude_weight: float = 0.5,
         w_effort: float = 0.1,
         w_rate: float = 0.1,

@@ -1,0 +1,24 @@
+# PPO on the AIAUV envs, RL Zoo format (rl_zoo3 reads these keys as they are).
+# The env's default action_mode is "task" (end-effector set-point offsets tracked by
+# the CLF-ECBF QP with the barriers): the measurements behind it are in docs/results.md.
+# train.py adds the safety filter (--filter) for the input modes; in task mode the QP's
+# barriers are the filter (--no-filter turns them off, env kwarg task_barriers=False).
+aiauv_gym/AIAUVReach-v0: &reach
+  n_envs: 4
+  n_timesteps: !!float 3e5
+  policy: 'MlpPolicy'
+  normalize: "{'norm_obs': True, 'norm_reward': True, 'gamma': 0.99}"
+  n_steps: 512
+  batch_size: 256
+  n_epochs: 10
+  gamma: 0.99
+  gae_lambda: 0.95
+  learning_rate: !!float 3e-4
+  clip_range: 0.2
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  policy_kwargs: "dict(log_std_init=-0.5, net_arch=dict(pi=[128, 128], vf=[128, 128]))"
+
+aiauv_gym/AIAUVStationKeeping-v0:
+  <<: *reach

@@ -1,0 +1,25 @@
+# PPO-Lagrangian (baselines/lagrangian.py): PPO's keys (RL Zoo format) plus the
+# multiplier's: cost_limit (violating steps per episode), lagrangian_lr, lagrangian_init.
+# rl_zoo3 has no PPO-Lagrangian; train.py --algo ppo_lag reads this file.
+aiauv_gym/AIAUVReach-v0: &reach
+  n_envs: 4
+  n_timesteps: !!float 3e5
+  policy: 'MlpPolicy'
+  normalize: "{'norm_obs': True, 'norm_reward': True, 'gamma': 0.99}"
+  n_steps: 512
+  batch_size: 256
+  n_epochs: 10
+  gamma: 0.99
+  gae_lambda: 0.95
+  learning_rate: !!float 3e-4
+  clip_range: 0.2
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  policy_kwargs: "dict(log_std_init=-0.5, net_arch=dict(pi=[128, 128], vf=[128, 128]))"
+  cost_limit: 1.0
+  lagrangian_lr: 0.05
+  lagrangian_init: 0.0
+
+aiauv_gym/AIAUVStationKeeping-v0:
+  <<: *reach

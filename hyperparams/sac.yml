@@ -1,0 +1,18 @@
+# SAC on the AIAUV envs, RL Zoo format (see ppo.yml for the action mode and the filter).
+aiauv_gym/AIAUVReach-v0: &reach
+  n_envs: 2
+  n_timesteps: !!float 3e5
+  policy: 'MlpPolicy'
+  normalize: "{'norm_obs': True, 'norm_reward': False}"
+  learning_rate: !!float 3e-4
+  buffer_size: 300000
+  learning_starts: 5000
+  batch_size: 256
+  tau: 0.005
+  gamma: 0.99
+  train_freq: 1
+  gradient_steps: 1
+  policy_kwargs: "dict(log_std_init=-1.0, net_arch=[256, 256])"
+
+aiauv_gym/AIAUVStationKeeping-v0:
+  <<: *reach
