@@ -1,3 +1,5 @@
+import inspect
+import math
 import pickle
 import warnings
 
@@ -8,18 +10,27 @@ from gymnasium.utils.env_checker import check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 from aiauv_gym.envs import AIAUVReachEnv, TargetPose
-from aiauv_gym.errors import ConfigurationError, NonFiniteError
+from aiauv_gym.envs.actions import ACTION_MODES
+from aiauv_gym.errors import ConfigurationError, InputShapeError, NonFiniteError
+from aiauv_gym.model.rotations import quat_multiply
 from aiauv_gym.registration import ENV_IDS, register_envs
+from aiauv_gym.wrappers import SafetyFilter
 
 register_envs()
 IDS = list(ENV_IDS)
+REACH = IDS[0]
+# The issue-8 filter (correction_penalty, set_next_input) passes check_env in every
+# action mode; the filter on main before it fails check_env (wall-clock info, warm
+# starts) and feeds its input back as an "inputs" action.
+NEW_FILTER = "correction_penalty" in inspect.signature(SafetyFilter).parameters
 
 
 @pytest.mark.parametrize("env_id", IDS)
-def test_check_env_both_checkers_no_warnings(env_id):
+@pytest.mark.parametrize("mode", ACTION_MODES)
+def test_check_env_both_checkers_no_warnings(env_id, mode):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        env = gym.make(env_id)
+        env = gym.make(env_id, action_mode=mode)
         check_env(env.unwrapped, skip_render_check=True)
         sb3_check_env(env.unwrapped)
         assert env.spec.max_episode_steps == 600
@@ -41,7 +52,7 @@ def test_same_seed_same_rollout(env_id):
 
 
 def test_env_pickles_and_continues_identically():
-    env = gym.make(IDS[0], render_mode="rgb_array")
+    env = gym.make(IDS[0], render_mode="rgb_array", action_mode="inputs")
     env.reset(seed=0)
     env.render()
     clone = pickle.loads(pickle.dumps(env))
@@ -50,8 +61,9 @@ def test_env_pickles_and_continues_identically():
 
 
 @pytest.mark.parametrize("env_id", IDS)
-def test_reward_is_sum_of_terms(env_id):
-    env = gym.make(env_id)
+@pytest.mark.parametrize("mode", ACTION_MODES)
+def test_reward_is_sum_of_terms(env_id, mode):
+    env = gym.make(env_id, action_mode=mode)
     env.reset(seed=1)
     for _ in range(5):
         _, r, _, _, info = env.step(env.action_space.sample())
@@ -63,7 +75,7 @@ def test_reward_is_sum_of_terms(env_id):
 
 
 def test_action_scaling_without_rate_bound():
-    env = AIAUVReachEnv(rate_limit=np.inf)
+    env = AIAUVReachEnv(rate_limit=np.inf, action_mode="inputs")
     env.reset(seed=0)
     a = np.linspace(-1, 1, 15).astype(np.float32)
     *_, info = env.step(a)
@@ -73,7 +85,7 @@ def test_action_scaling_without_rate_bound():
 
 
 def test_rate_bound_enforced():
-    env = AIAUVReachEnv(rate_limit=20.0)  # 2 N per 0.1 s step
+    env = AIAUVReachEnv(rate_limit=20.0, action_mode="inputs")  # 2 N per 0.1 s step
     env.reset(seed=0)
     prev = np.zeros(15)
     for k in range(4):
@@ -109,13 +121,16 @@ def test_random_starts_are_inside_the_safe_set():
         assert info["min_barrier"] > env.unwrapped.reset_margin
 
 
-def test_nan_action_raises():
-    env = gym.make(IDS[0])
+@pytest.mark.parametrize("mode", ACTION_MODES)
+def test_nan_action_raises(mode):
+    env = gym.make(IDS[0], action_mode=mode)
     env.reset(seed=0)
-    a = np.zeros(15, np.float32)
+    a = np.zeros(env.action_space.shape, np.float32)
     a[3] = np.nan
     with pytest.raises(NonFiniteError):
         env.step(a)
+    with pytest.raises(InputShapeError):
+        env.step(np.zeros(env.action_space.shape[0] + 1, np.float32))
 
 
 def test_rgb_render_headless():
@@ -126,18 +141,205 @@ def test_rgb_render_headless():
     env.close()
 
 
-def test_alive_reward_stops_when_the_episode_leaves_the_valid_domain():
-    """Leaving the valid domain ends the episode and forfeits the per-step alive reward."""
-    env = gym.make("aiauv_gym/AIAUVReach-v0", w_alive=2.0)
-    env.reset(seed=3)
-    action = np.zeros(15, dtype=np.float32)
-    action[7:] = 1.0  # every joint torque at full scale: joints run past their domain
-    alive = []
-    for _ in range(200):
-        _, _, terminated, truncated, info = env.step(action)
-        alive.append(info["reward_alive"])
-        if terminated or truncated:
+def _slices(env):
+    out, start = {}, 0
+    for name, size in env.unwrapped.observation_structure.items():
+        out[name] = slice(start, start + size)
+        start += size
+    return out
+
+
+def _linear_task_policy(env):
+    """a = -10 (position error, attitude error), both in the base frame."""
+    sl = _slices(env)
+
+    def act(obs):
+        err = np.concatenate([obs[sl["ee_position_error"]], obs[sl["ee_attitude_error"]]])
+        return np.clip(-10.0 * err, -1, 1).astype(np.float32)
+
+    return act
+
+
+@pytest.mark.parametrize("mode", ACTION_MODES)
+@pytest.mark.xfail(not NEW_FILTER, reason="needs the issue-8 SafetyFilter", strict=True)
+def test_check_env_under_the_safety_filter(mode):
+    env = SafetyFilter(gym.make(REACH, action_mode=mode))
+    check_env(env, skip_render_check=True)
+    obs, _ = env.reset(seed=0)
+    for _ in range(5):  # the env applies exactly the filter's input
+        *_, info = env.step(env.action_space.sample())
+        assert np.array_equal(info["applied_input"], info["safety"]["applied_input"])
+
+
+@pytest.mark.parametrize("mode", ACTION_MODES)
+def test_step_applies_scale_action_or_the_set_next_input(mode):
+    """The filter's contract: scale_action is the one place an action becomes an input."""
+    env = gym.make(REACH, action_mode=mode)
+    base = env.unwrapped
+    env.reset(seed=2)
+    rng = np.random.default_rng(0)
+    for k in range(6):
+        a = rng.uniform(-1, 1, env.action_space.shape).astype(np.float32)
+        u_cmd, u = base.scale_action(a)
+        lo, hi = base.input_box()
+        assert np.all(u >= lo - 1e-12) and np.all(u <= hi + 1e-12)
+        if k % 2:  # a filter's replacement input, applied once
+            u = np.clip(0.5 * u, lo, hi)
+            base.set_next_input(u)
+        *_, info = env.step(a)
+        assert np.array_equal(info["applied_input"], u)
+        assert np.array_equal(base.last_input, u)
+
+
+def test_input_rates_never_trigger_the_rate_clip():
+    env = gym.make(REACH, action_mode="input_rates")
+    base = env.unwrapped
+    env.reset(seed=0)
+    rng = np.random.default_rng(1)
+    prev, reached = np.zeros(15), 0.0
+    for k in range(120):  # random, bang-bang and saturating actions
+        a = rng.uniform(-1, 1, 15) if k % 3 else np.sign(rng.uniform(-1, 1, 15))
+        if k > 80:
+            a = np.r_[np.ones(7), np.zeros(8)]  # drives the thrusts into their bound
+        _, _, term, _, info = env.step(a.astype(np.float32))
+        u = info["applied_input"]
+        assert not info["input_clipped"]
+        assert np.max(np.abs(u - prev)) <= base.du_max + 1e-9
+        assert np.max(np.abs(u)) <= base.input_limit + 1e-12
+        expected = np.clip(prev + base.du_max * a.astype(np.float32), -50, 50)
+        assert np.allclose(u, expected, atol=1e-6)
+        prev, reached = u, max(reached, float(np.max(np.abs(u))))
+        if term:
+            env.reset(seed=k)
+            prev = np.zeros(15)
+    assert reached == pytest.approx(50.0)  # the input bound is reached, the rate clip never acts
+
+
+def test_inputs_mode_is_clipped_by_the_rate_bound():
+    """The contrast of the rates mode: full-scale inputs are cut by the 5 N/step bound."""
+    env = gym.make(REACH, action_mode="inputs")
+    env.reset(seed=0)
+    *_, info = env.step(np.ones(15, np.float32))
+    assert info["input_clipped"] and np.allclose(info["applied_input"], 5.0)
+
+
+def test_task_mode_linear_policy_reaches_the_target_safely():
+    env = gym.make(REACH, action_mode="task")
+    act = _linear_task_policy(env)
+    obs, _ = env.reset(seed=1000)
+    terms, costs, success_steps = {}, 0.0, 0
+    for _ in range(600):
+        obs, r, term, trunc, info = env.step(act(obs))
+        assert not term
+        costs += info["cost"]
+        success_steps += info["is_success"]
+        for k, v in info["reward_terms"].items():
+            terms.setdefault(k, set()).add(round(v, 9))
+        assert info["safety"]["correction_norm"] == pytest.approx(
+            np.linalg.norm(info["safety"]["applied_input"] - info["safety"]["nominal_input"])
+        )
+        if trunc:
             break
-    assert terminated and info["out_of_domain"]
-    assert alive[-1] == 0.0
-    assert all(a == 2.0 for a in alive[:-1]) and len(alive) > 1
+    assert info["is_success"] and info["ee_position_error"] < 0.05 and success_steps > 100
+    assert costs == 0.0
+    # no reward term is constant over an episode run under the QP's barriers
+    assert all(len(values) > 1 for values in terms.values()), terms
+
+
+def test_task_mode_without_barriers_reports_no_correction():
+    env = gym.make(REACH, action_mode="task", task_barriers=False)
+    env.reset(seed=0)
+    *_, info = env.step(np.full(6, 0.5, np.float32))
+    assert "safety" not in info and info["reward_terms"]["qp_correction"] == 0.0
+    assert np.array_equal(info["applied_input"], info["commanded_input"])
+
+
+def test_task_setpoint_is_the_offset_in_the_base_frame():
+    env = gym.make(REACH, action_mode="task")
+    base = env.unwrapped
+    env.reset(seed=4)
+    ctx = base.context
+    a = np.array([1.0, -0.5, 0.25, 0.0, 0.0, 0.0])
+    p_sp, q_sp = base._actions.setpoint(a)
+    assert np.allclose(ctx.base_rotation.T @ (p_sp - ctx.ee_position), 0.1 * a[:3])
+    a[3:] = [0.0, 0.0, 1.0]  # 0.2 rad about the base z axis
+    _, q_sp = base._actions.setpoint(a)
+    from aiauv_gym.model.rotations import rot_to_quat
+
+    q_e = rot_to_quat(ctx.ee_rotation)
+    dq = quat_multiply(q_sp, q_e * np.array([1, -1, -1, -1]))  # q_sp q_e^*
+    angle = 2 * math.atan2(np.linalg.norm(dq[1:]), abs(dq[0]))
+    assert angle == pytest.approx(0.2)
+    assert np.allclose(np.sign(dq[0]) * dq[1:] / np.linalg.norm(dq[1:]), ctx.base_rotation[:, 2])
+
+
+def _yawed(x, target, obstacle, psi):
+    """The scene turned by psi about the world z axis through the origin."""
+    c, s = math.cos(psi), math.sin(psi)
+    rz = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    qz = np.array([math.cos(psi / 2), 0, 0, math.sin(psi / 2)])
+    x = x.copy()
+    x[:3] = rz @ x[:3]
+    x[3:7] = quat_multiply(qz, x[3:7])
+    t = TargetPose(rz @ target.position, quat_multiply(qz, target.quaternion))
+    return x, t, [(rz @ obstacle[0], obstacle[1])]
+
+
+@pytest.mark.parametrize("mode", ["inputs", "task"])
+def test_observation_and_reward_do_not_depend_on_the_world_yaw(mode):
+    """Errors in the base frame: a yawed copy of the scene gives the same observations."""
+    env = gym.make(REACH, action_mode=mode)
+    base = env.unwrapped
+    env.reset(seed=5)
+    x, target, obstacle = base.state, base.target, base.obstacles[0]
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-0.3, 0.3, (8, *env.action_space.shape)).astype(np.float32)
+    runs = []
+    for psi in (0.0, 1.1):
+        xs, ts, obs_list = _yawed(x, target, obstacle, psi)
+        obs, _ = env.reset(seed=5, options={"state": xs, "target": ts, "obstacles": obs_list})
+        out = [obs]
+        for a in actions:
+            obs, r, *_ = env.step(a)
+            out += [obs, np.array([r], np.float32)]
+        runs.append(np.concatenate(out))
+    diff = np.abs(runs[0] - runs[1]).reshape(-1)
+    n = env.observation_space.shape[0]
+    prev = _slices(env)["previous_input"]
+    # the previous input (/ 50 N) is excluded: the task QP is ill-conditioned in the thrust
+    # directions (issue 9), its solution moves by up to 0.03 N with the round-off of the turn
+    is_input = np.zeros(n + 1, bool)
+    is_input[prev] = True
+    mask = np.r_[is_input[:n], np.tile(is_input, len(actions))]
+    assert np.max(diff[~mask]) < 2e-4, (np.argmax(diff * ~mask), np.max(diff[~mask]))
+    assert np.max(diff[mask]) < 2e-3
+
+
+def test_progress_term_telescopes_and_tracking_terms_are_bounded():
+    env = gym.make(REACH, action_mode="task")
+    base = env.unwrapped
+    env.reset(seed=3)
+    phi0 = base._potential()
+    total = 0.0
+    rng = np.random.default_rng(0)
+    for _ in range(40):
+        *_, info = env.step(rng.uniform(-1, 1, 6).astype(np.float32))
+        t = info["reward_terms"]
+        total += t["progress"]
+        assert 0.0 <= t["position"] <= base.w_position
+        assert 0.0 <= t["precision"] <= base.w_precision
+        assert 0.0 <= t["attitude"] <= base.w_attitude
+        assert -base.w_effort <= t["effort"] <= 0.0 and -base.w_rate <= t["rate"] <= 0.0
+    # potential-based (gamma = 1): the episode's progress is Phi(s_T) - Phi(s_0)
+    assert total == pytest.approx(base._potential() - phi0, abs=1e-9)
+
+
+def test_bad_action_mode_and_task_kwargs_raise():
+    with pytest.raises(ConfigurationError):
+        gym.make(REACH, action_mode="torques")
+    with pytest.raises(ConfigurationError):
+        gym.make(REACH, action_mode="task", task_position_step=0.0)
+    with pytest.raises(ConfigurationError):
+        gym.make(REACH, action_mode="input_rates", rate_limit=np.inf)
+    with pytest.raises(ConfigurationError):
+        gym.make(REACH, progress_scale=-1.0)
