@@ -6,7 +6,7 @@ aiauv_gym/AIAUVReach-v0: &reach
   n_timesteps: !!float 3e5
   policy: 'MlpPolicy'
   normalize: "{'norm_obs': True, 'norm_reward': True, 'gamma': 0.99}"
-  n_steps: 512
+  n_steps: 256
   batch_size: 256
   n_epochs: 10
   gamma: 0.99
@@ -16,7 +16,7 @@ aiauv_gym/AIAUVReach-v0: &reach
   ent_coef: 0.0
   vf_coef: 0.5
   max_grad_norm: 0.5
-  policy_kwargs: "dict(log_std_init=-0.5, net_arch=dict(pi=[128, 128], vf=[128, 128]))"
+  policy_kwargs: "dict(log_std_init=-1.0, net_arch=dict(pi=[128, 128], vf=[128, 128]))"
   cost_limit: 1.0
   lagrangian_lr: 0.05
   lagrangian_init: 0.0

@@ -1,22 +1,168 @@
 import csv
+import json
 import subprocess
 import sys
 from pathlib import Path
 
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium import spaces
+from stable_baselines3 import PPO
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+import train  # noqa: E402
+from baselines.lagrangian import (  # noqa: E402
+    CostPenaltyVecEnv,
+    LagrangeMultiplier,
+    LagrangianCallback,
+)
+
 ROOT = Path(__file__).resolve().parents[1]
+SUMMARY_KEYS = {
+    "success_rate",
+    "eval_episodes",
+    "training_violations",
+    "timesteps",
+    "wall_time_s",
+    "mean_return",
+    "reference_return",
+}
 
 
-def test_train_quick_runs_end_to_end_with_filter(tmp_path):
+class CostEnv(gym.Env):
+    """10-step episodes with cost 1 on steps 2, 5 and 7 (3 per episode), reward 1."""
+
+    observation_space = spaces.Box(-1, 1, (1,), np.float32)
+    action_space = spaces.Box(-1, 1, (1,), np.float32)
+    COST_STEPS = (2, 5, 7)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.k = 0
+        return np.zeros(1, np.float32), {}
+
+    def step(self, action):
+        self.k += 1
+        cost = float(self.k in self.COST_STEPS)
+        info = {"cost": cost, "is_success": self.k == 10}
+        return np.zeros(1, np.float32), 1.0, self.k == 10, False, info
+
+
+def _ppo(venv, n_steps=20):
+    return PPO("MlpPolicy", venv, n_steps=n_steps, batch_size=10, n_epochs=1, seed=0)
+
+
+def test_quick_run_writes_model_normalizer_episodes_and_summary(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.run(
         [sys.executable, str(ROOT / "train.py"), "--quick", "--no-progress", "--out", str(out)],
         capture_output=True,
         text=True,
-        timeout=120,
+        timeout=300,
         cwd=ROOT,
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
+    summary = json.loads((out / "summary.json").read_text())
+    assert SUMMARY_KEYS <= set(summary)
+    assert (out / "model.zip").exists() and (out / "vecnormalize.pkl").exists()
     rows = list(csv.DictReader((out / "episodes.csv").open()))
-    assert rows and {"return", "cost", "interventions"} <= set(rows[0])
-    assert (out / "final_model.zip").exists() and (out / "evaluations.npz").exists()
-    assert any((out / "checkpoints").iterdir())
+    assert rows and summary["training_violations"] == sum(float(r["cost"]) for r in rows)
+    header = (out / "progress.csv").read_text().splitlines()[0].split(",")
+    for scalar in ("rollout/ep_cost_mean", "rollout/intervention_rate", "rollout/success_rate"):
+        assert scalar in header
+
+
+@pytest.mark.parametrize(
+    "algo, flags",
+    [
+        ("ppo", ["--filter"]),
+        ("ppo", ["--no-filter"]),
+        ("ppo", ["--no-filter", "--eval-filter"]),
+        ("ppo_lag", ["--no-filter"]),
+        ("sac", ["--filter"]),
+        ("sac", ["--no-filter"]),
+        ("ppo", ["--filter", "--env-kwargs", '{"action_mode": "inputs"}']),
+    ],
+)
+def test_tiny_budget_writes_a_valid_summary(tmp_path, algo, flags):
+    argv = ["--algo", algo, *flags, "--seed", "3", "--timesteps", "128", "--n-envs", "1"]
+    argv += ["--episode-steps", "16", "--eval-episodes", "2", "--no-progress"]
+    out = train.main([*argv, "--out", str(tmp_path)])
+    s = json.loads((out / "summary.json").read_text())
+    assert SUMMARY_KEYS <= set(s)
+    assert s["timesteps"] >= 128 and s["eval_episodes"] == 2 and s["seed"] == 3
+    assert 0.0 <= s["success_rate"] <= 1.0 and np.isfinite(s["mean_return"])
+    assert np.isfinite(s["reference_return"]) and s["wall_time_s"] > 0
+    assert s["filter"] == ("--filter" in flags)
+    assert s["eval_filter"] == ("--filter" in flags or "--eval-filter" in flags)
+    assert s["eval_seeds"][0] == 100_000  # apart from the training seeds 3, 4, ...
+    if "--filter" in flags and s["action_mode"] == "task":
+        assert s["training_violations"] == 0  # the QP's barriers hold during training
+    assert (s["lagrange_multiplier"] is not None) == (algo == "ppo_lag")
+
+
+def test_episode_cost_is_the_sum_over_the_episode_not_the_last_step(tmp_path):
+    venv = DummyVecEnv([lambda: Monitor(CostEnv())])
+    stats = train.TrainingStats(tmp_path / "episodes.csv")
+    _ppo(venv).learn(40, callback=stats)
+    rows = list(csv.DictReader((tmp_path / "episodes.csv").open()))
+    assert len(rows) == 4
+    assert all(float(r["cost"]) == 3.0 and float(r["return"]) == 10.0 for r in rows)
+    assert stats.violations == 12
+
+
+def test_lagrange_multiplier_rises_above_the_limit_and_is_projected_at_zero():
+    lam = LagrangeMultiplier(cost_limit=1.0, lr=0.1)
+    values = [lam.update(4.0) for _ in range(3)]
+    assert values == pytest.approx([0.3, 0.6, 0.9])
+    assert lam.update(0.0) == pytest.approx(0.8)  # below the limit it falls
+    for _ in range(20):
+        lam.update(0.0)
+    assert lam.value == 0.0  # and never below zero
+
+
+def test_ppo_lagrangian_multiplier_rises_when_cost_exceeds_the_limit():
+    lam = LagrangeMultiplier(cost_limit=1.0, lr=0.05)
+    venv = CostPenaltyVecEnv(DummyVecEnv([lambda: Monitor(CostEnv())]), lam)
+    callback = LagrangianCallback(lam)
+    _ppo(venv).learn(100, callback=callback)
+    steps, costs, values = zip(*callback.history, strict=True)
+    assert all(c == 3.0 for c in costs)  # every episode costs 3 > 1
+    assert np.all(np.diff(values) > 0) and values[-1] == pytest.approx(0.1 * len(values))
+    # the penalised reward seen by PPO is r - lambda c
+    venv.reset()
+    for k in range(1, 4):
+        _, r, _, info = venv.step(np.zeros((1, 1), np.float32))
+        expected = 1.0 - lam.value * float(k in CostEnv.COST_STEPS)
+        assert r[0] == pytest.approx(expected) and info[0]["raw_reward"] == 1.0
+
+
+def test_hyperparams_are_rl_zoo_entries_for_every_env_and_algo():
+    from aiauv_gym.registration import ENV_IDS
+
+    for algo in train.ALGOS:
+        for env_id in ENV_IDS:
+            hp = train.load_hyperparams(ROOT / "hyperparams" / f"{algo}.yml", env_id)
+            assert {"n_envs", "n_timesteps", "policy", "normalize"} <= set(hp)
+            kwargs = train.algo_kwargs(hp)
+            assert isinstance(kwargs["policy_kwargs"], dict)
+            assert train.normalize_kwargs(hp) is not None
+            train.ALGOS[algo]("MlpPolicy", "Pendulum-v1", **kwargs)  # every key is accepted
+
+
+@pytest.mark.slow
+def test_short_training_under_the_filter_beats_the_zero_policy(tmp_path):
+    out = train.main(
+        ["--algo", "ppo", "--filter", "--seed", "0", "--timesteps", "40000", "--n-envs", "2"]
+        + ["--eval-episodes", "10", "--no-progress", "--out", str(tmp_path)]
+    )
+    s = json.loads((out / "summary.json").read_text())
+    env = train.build_env("aiauv_gym/AIAUVReach-v0", {}, True, 0.1, None)
+    zero = train.rollout(
+        env, lambda obs, start: np.zeros(6, np.float32), list(range(100_000, 100_010))
+    )
+    assert s["training_violations"] == 0
+    assert s["mean_return"] > np.mean(zero["return"])

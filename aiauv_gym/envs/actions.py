@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from aiauv_gym.control.barriers import JointLimitBarriers
+from aiauv_gym.control.barriers import JointLimitBarriers, SphereObstacleBarrier
 from aiauv_gym.control.controller import ThesisGains, hierarchical_controller, thesis_tasks
 from aiauv_gym.errors import ConfigurationError, InputShapeError, NonFiniteError
 from aiauv_gym.model.rotations import quat_multiply, rot_to_quat
@@ -157,25 +157,43 @@ class TaskAction(ActionInterface):
         self.position_step = float(position_step)
         self.attitude_step = float(attitude_step)
         self.barriers = bool(barriers)
-        self._ctrl = self._nominal = self._tasks = None
+        self._ctrl = self._nominal = self._tasks = self._static = None
         self._key: tuple | None = None
         self._last: dict[str, Any] = {}
 
     def reset(self) -> None:
-        """Build the controllers for the episode's obstacles."""
+        """Build the controllers for the episode's obstacles.
+
+        The tasks and the static barriers are built once (``thesis_tasks`` costs about
+        0.1 s), the obstacle barriers and the controllers (fresh QP warm starts, so a
+        seed fixes the rollout) at every reset.
+        """
         env = self.env
         gains = ThesisGains(sigma_min=env.sigma_min, obstacle_margin=env.obstacle_margin)
-        obstacles = env.obstacles if self.barriers else []
-        tasks = thesis_tasks(env.model, obstacles=obstacles, gains=gains)
-        joints = JointLimitBarriers(
-            env.model.params.joint_limits, gains=TASK_JOINT_GAINS, tightening=TASK_JOINT_TIGHTENING
-        )
-        others = [b for b in tasks.barriers if not isinstance(b, JointLimitBarriers)]
-        tasks = tasks._replace(barriers=[*others, joints])
+        if self._static is None:
+            tasks = thesis_tasks(env.model, obstacles=[], gains=gains)
+            joints = JointLimitBarriers(
+                env.model.params.joint_limits,
+                gains=TASK_JOINT_GAINS,
+                tightening=TASK_JOINT_TIGHTENING,
+            )
+            others = [b for b in tasks.barriers if not isinstance(b, JointLimitBarriers)]
+            self._static = tasks._replace(barriers=[*others, joints])
+        spheres = [
+            SphereObstacleBarrier(
+                c,
+                r,
+                gains.obstacle_margin,
+                name=f"obstacle{i + 1}",
+                gains=gains.ecbf_gains,
+                tightening=gains.tightening,
+            )
+            for i, (c, r) in enumerate(env.obstacles)
+        ]
+        tasks = self._static._replace(barriers=[*spheres, *self._static.barriers])
         kwargs = {"u_max": env.input_limit, "du_max": env.du_max}
-        free = tasks._replace(barriers=[])
         self._tasks = tasks
-        self._nominal = hierarchical_controller(env.model, free, **kwargs)
+        self._nominal = hierarchical_controller(env.model, tasks._replace(barriers=[]), **kwargs)
         self._ctrl = hierarchical_controller(env.model, tasks, **kwargs) if self.barriers else None
         tasks.base_position.set_reference(env.state[:3])
         self._key = None
