@@ -50,11 +50,10 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
 from tqdm import tqdm
 
-from aiauv_gym.envs.base import AIAUVBaseEnv
 from aiauv_gym.errors import ConfigurationError
 from aiauv_gym.registration import register_envs
-from aiauv_gym.wrappers import SafetyFilter
 from baselines.lagrangian import CostPenaltyVecEnv, LagrangeMultiplier, LagrangianCallback
+from baselines.rollouts import build_env, evaluate_model, rollout
 
 register_envs()
 ROOT = Path(__file__).resolve().parent
@@ -103,40 +102,6 @@ def normalize_kwargs(hp: dict[str, Any]) -> dict[str, Any] | None:
 
 
 # -------------------------------------------------------------------------- envs
-def filter_kwargs(correction_penalty: float) -> dict[str, Any]:
-    """SafetyFilter kwargs this version of the filter takes (the correction penalty)."""
-    params = inspect.signature(SafetyFilter).parameters
-    return {"correction_penalty": correction_penalty} if "correction_penalty" in params else {}
-
-
-def build_env(
-    env_id: str,
-    env_kwargs: dict[str, Any],
-    safe: bool,
-    correction_penalty: float,
-    max_steps: int | None,
-) -> gym.Env:
-    """One env; ``safe``: the QP's barriers (task mode) or the SafetyFilter (input modes)."""
-    kwargs = dict(env_kwargs)
-    if max_steps is not None:
-        kwargs["max_episode_steps"] = max_steps
-    probe_mode = kwargs.get("action_mode", _default_action_mode(env_id))
-    if probe_mode == "task":
-        kwargs.setdefault("task_barriers", safe)
-        kwargs.setdefault("correction_penalty", correction_penalty)
-        return gym.make(env_id, **kwargs)
-    env = gym.make(env_id, **kwargs)
-    return SafetyFilter(env, **filter_kwargs(correction_penalty)) if safe else env
-
-
-def _default_action_mode(env_id: str) -> str:
-    """The registered default of ``action_mode`` (AIAUVBaseEnv's, unless the spec sets it)."""
-    spec_kwargs = gym.spec(env_id).kwargs
-    if "action_mode" in spec_kwargs:
-        return spec_kwargs["action_mode"]
-    return inspect.signature(AIAUVBaseEnv.__init__).parameters["action_mode"].default
-
-
 def env_factory(args: argparse.Namespace, safe: bool):
     """A picklable thunk of a monitored training env."""
     env_id, env_kwargs = args.env_id, dict(args.env_kwargs)
@@ -251,35 +216,6 @@ class TrainingStats(BaseCallback):
 
 
 # -------------------------------------------------------------------- evaluation
-def rollout(env: gym.Env, act, seeds: list[int]) -> dict[str, Any]:
-    """Episodes seeded ``seeds`` with ``act(obs, start) -> action``; per-episode metrics."""
-    out: dict[str, list] = {"return": [], "success": [], "cost": [], "intervention_rate": []}
-    for seed in seeds:
-        obs, _ = env.reset(seed=seed)
-        ret, cost, ints, n, start = 0.0, 0.0, 0, 0, True
-        while True:
-            obs, r, term, trunc, info = env.step(act(obs, start))
-            ret, cost, n, start = ret + float(r), cost + info["cost"], n + 1, False
-            ints += int(info.get("safety", {}).get("intervened", False))
-            if term or trunc:
-                break
-        out["return"].append(ret)
-        out["success"].append(float(info["is_success"]))
-        out["cost"].append(cost)
-        out["intervention_rate"].append(ints / n)
-    return out
-
-
-def evaluate_model(model, vecnorm: VecNormalize | None, env: gym.Env, seeds: list[int]):
-    """The trained policy, deterministic, observations normalised with the frozen stats."""
-
-    def act(obs, start):
-        o = vecnorm.normalize_obs(obs[None]) if vecnorm is not None else obs[None]
-        return model.predict(o, deterministic=True)[0][0]
-
-    return rollout(env, act, seeds)
-
-
 def evaluate_reference(args: argparse.Namespace, seeds: list[int]) -> dict[str, Any]:
     """The hierarchical CLF-ECBF QP controller (inputs mode, no filter) on ``seeds``."""
     from baselines.policies import ReferencePolicy

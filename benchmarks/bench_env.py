@@ -58,9 +58,10 @@ def main() -> None:
     def random_action(obs, rng, start):
         return rng.uniform(-1, 1, 15).astype(np.float32)
 
-    raw = gym.make(ENV).unwrapped
-    filtered = SafetyFilter(gym.make(ENV).unwrapped)
-    ref_env = gym.make(ENV).unwrapped
+    raw = gym.make(ENV, action_mode="inputs").unwrapped
+    filtered = SafetyFilter(gym.make(ENV, action_mode="inputs").unwrapped)
+    ref_env = gym.make(ENV, action_mode="inputs").unwrapped
+    task_env = gym.make(ENV, action_mode="task").unwrapped
     ref = ReferencePolicy(ref_env)
 
     def ref_action(obs, rng, start):
@@ -70,6 +71,9 @@ def main() -> None:
         "raw env (random actions)": Runner(raw, random_action),
         "env + SafetyFilter (random actions)": Runner(filtered, random_action),
         "env + reference controller (hierarchical)": Runner(ref_env, ref_action),
+        "task-mode env, QP with barriers (random set-points)": Runner(
+            task_env, lambda obs, rng, start: rng.uniform(-1, 1, 6).astype(np.float32)
+        ),
     }
     for r in runners.values():
         r.block(50)  # warm-up (numba, solvers)

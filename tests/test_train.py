@@ -19,6 +19,7 @@ from baselines.lagrangian import (  # noqa: E402
     LagrangeMultiplier,
     LagrangianCallback,
 )
+from baselines.rollouts import build_env, rollout  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SUMMARY_KEYS = {
@@ -160,9 +161,7 @@ def test_short_training_under_the_filter_beats_the_zero_policy(tmp_path):
         + ["--eval-episodes", "10", "--no-progress", "--out", str(tmp_path)]
     )
     s = json.loads((out / "summary.json").read_text())
-    env = train.build_env("aiauv_gym/AIAUVReach-v0", {}, True, 0.1, None)
-    zero = train.rollout(
-        env, lambda obs, start: np.zeros(6, np.float32), list(range(100_000, 100_010))
-    )
+    env = build_env("aiauv_gym/AIAUVReach-v0", {}, True, 0.1, None)
+    zero = rollout(env, lambda obs, start: np.zeros(6, np.float32), list(range(100_000, 100_010)))
     assert s["training_violations"] == 0
     assert s["mean_return"] > np.mean(zero["return"])
