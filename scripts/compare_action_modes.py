@@ -93,8 +93,10 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=1000)
     args = p.parse_args()
     seeds = list(range(args.seed, args.seed + args.episodes))
-    print("| mode | safety | policy | return | success | cost/episode | clipped steps "
-          "| final EE error [m] | length | step [ms] |")
+    print(
+        "| mode | safety | policy | return | success | cost/episode | clipped steps "
+        "| final EE error [m] | length | step [ms] |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|")
     for mode in ("inputs", "input_rates", "task"):
         for safe in (False, True):

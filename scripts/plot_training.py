@@ -1,19 +1,25 @@
-"""Training curves and violation counts of ``train.py`` runs, for ``docs/results.md``.
+"""Training curves and the results table of ``train.py`` runs, for ``docs/results.md``.
 
-    python scripts/plot_training.py runs/ppo_filter_s0 runs/ppo_nofilter_s0 \
+    python scripts/plot_training.py runs/ppo_filter_s0 runs/ppo_filter_s1 runs/ppo_nofilter_s0 \
         --out docs/figures/training_curves.png
 
-Reads each run's ``episodes.csv`` (one row per training episode: timestep, return,
-cost = steps with a barrier violation, interventions of the filter, length) and
-prints a markdown table: episodes, environment steps, violating steps and episodes
-with a violation during training, mean return of the last 10 % of episodes, mean
-episode length.
+Runs whose folder names differ only in the ``_s<seed>`` suffix form one configuration:
+its curve is the mean over seeds of the binned per-episode values, the band the
+spread (min to max over seeds). Panels against environment steps: success rate (at
+the episode's last step), return per episode, cost per episode (violating steps) and
+the filter's intervention rate. Prints a markdown table per configuration from each
+run's ``summary.json``: seeds, evaluation success rate and return (mean +- std over
+seeds), the reference controller's return, violating steps during training, steps
+and wall time per run.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import json
+import re
+from collections import defaultdict
 from pathlib import Path
 
 import matplotlib
@@ -21,6 +27,13 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+
+PANELS = (
+    ("success", "success rate (training episodes)"),
+    ("return", "return per episode"),
+    ("cost", "cost per episode [violating steps]"),
+    ("intervention_rate", "intervention rate"),
+)
 
 
 def load(run: Path) -> dict[str, np.ndarray]:
@@ -30,52 +43,67 @@ def load(run: Path) -> dict[str, np.ndarray]:
     return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
 
 
-def _smooth(t: np.ndarray, y: np.ndarray, bins: int = 40) -> tuple[np.ndarray, np.ndarray]:
-    """Mean of y in equal bins of t (episode returns are noisy and unevenly spaced)."""
-    edges = np.linspace(t.min(), t.max(), bins + 1)
-    idx = np.clip(np.digitize(t, edges) - 1, 0, bins - 1)
-    keep = [i for i in range(bins) if np.any(idx == i)]
-    return (
-        np.array([t[idx == i].mean() for i in keep]),
-        np.array([y[idx == i].mean() for i in keep]),
+def config_name(run: Path) -> str:
+    """The folder name without its ``_s<seed>`` suffix."""
+    return re.sub(r"_s\d+$", "", run.name)
+
+
+def binned(t: np.ndarray, y: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """Mean of y in each bin of t (NaN where a bin is empty)."""
+    idx = np.clip(np.digitize(t, edges) - 1, 0, len(edges) - 2)
+    return np.array(
+        [y[idx == i].mean() if np.any(idx == i) else np.nan for i in range(len(edges) - 1)]
     )
+
+
+def _pm(values: list[float], fmt: str = ".2f") -> str:
+    if not values:
+        return "-"
+    return f"{np.mean(values):{fmt}} +- {np.std(values):{fmt}}"
 
 
 def main() -> None:
-    """Plot and print the summary."""
+    """Plot the curves and print the table."""
     ap = argparse.ArgumentParser()
     ap.add_argument("runs", nargs="+", type=Path)
     ap.add_argument("--out", type=Path, default=Path("docs/figures/training_curves.png"))
+    ap.add_argument("--bins", type=int, default=25)
     args = ap.parse_args()
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
-    print(
-        "| run | episodes | env steps | violating steps | episodes with a violation "
-        "| mean return, last 10 % of episodes | mean episode length |"
-    )
-    print("|---|---|---|---|---|---|---|")
+    groups: dict[str, list[Path]] = defaultdict(list)
     for run in args.runs:
-        d = load(run)
-        n = len(d["return"])
-        tail = slice(int(0.9 * n), n)
+        groups[config_name(run)].append(run)
+    fig, axes = plt.subplots(1, 4, figsize=(18, 4.2))
+    print(
+        "| configuration | seeds | eval success rate | eval return | reference return "
+        "| training violations | env steps per run | wall time per run [s] |"
+    )
+    print("|---|---|---|---|---|---|---|---|")
+    for name, runs in groups.items():
+        data = [load(r) for r in runs]
+        t_max = max(d["timestep"].max() for d in data)
+        edges = np.linspace(0, t_max, args.bins + 1)
+        centres = 0.5 * (edges[1:] + edges[:-1]) / 1e3
+        for ax, (key, _) in zip(axes, PANELS, strict=True):
+            curves = np.array([binned(d["timestep"], d[key], edges) for d in data])
+            ax.plot(centres, np.nanmean(curves, axis=0), label=f"{name} ({len(runs)} seeds)")
+            if len(runs) > 1:
+                ax.fill_between(centres, np.nanmin(curves, 0), np.nanmax(curves, 0), alpha=0.2)
+        sums = [json.loads((r / "summary.json").read_text()) for r in runs]
+        ref = [s["reference_return"] for s in sums if s.get("reference_return") is not None]
         print(
-            f"| {run.name} | {n} | {int(d['timestep'][-1])} | {int(d['cost'].sum())} | "
-            f"{int((d['cost'] > 0).sum())} | {d['return'][tail].mean():.1f} | "
-            f"{d['length'].mean():.1f} |"
+            f"| {name} | {len(runs)} | {_pm([s['success_rate'] for s in sums])} | "
+            f"{_pm([s['mean_return'] for s in sums], '.1f')} | {_pm(ref, '.1f')} | "
+            f"{_pm([s['training_violations'] for s in sums], '.0f')} | "
+            f"{_pm([s['timesteps'] for s in sums], '.0f')} | "
+            f"{_pm([s['wall_time_s'] for s in sums], '.0f')} |"
         )
-        per_step = d["return"] / np.maximum(d["length"], 1)
-        steps_k = d["timestep"] / 1e3
-        axes[0].plot(*_smooth(steps_k, per_step), label=run.name)
-        axes[1].plot(steps_k, np.cumsum(d["cost"]), label=run.name)
-        axes[2].plot(*_smooth(steps_k, d["length"]), label=run.name)
-    axes[0].set_ylabel("return per step (binned mean)")
-    axes[1].set_ylabel("cumulative violating steps")
-    axes[2].set_ylabel("episode length [steps] (binned mean)")
-    for ax in axes:
+    for ax, (_, label) in zip(axes, PANELS, strict=True):
         ax.set_xlabel("environment steps [thousands]")
-        ax.legend()
+        ax.set_ylabel(label)
+        ax.legend(fontsize=7)
     fig.tight_layout()
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(args.out, dpi=110)
+    fig.savefig(args.out, dpi=100)
 
 
 if __name__ == "__main__":

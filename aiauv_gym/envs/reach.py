@@ -31,62 +31,98 @@ class AIAUVReachEnv(AIAUVBaseEnv):
     with its full hydrodynamic multibody model (:class:`aiauv_gym.model.AIAUV`: added
     mass, damping, restoring forces). Each episode draws a target pose for the
     end-effector (the head tip) 0.3-0.8 m from where it starts and a spherical obstacle
-    roughly between the two. The agent commands the 7 thruster forces and 8 joint
-    torques. Three kinds of safety barrier, the same classes the CLF-ECBF controller
-    uses, define the safe set: the end-effector stays outside the sphere (plus a
+    roughly between the two. The agent commands end-effector set-points tracked by
+    the CLF-ECBF QP controller (default), or the 7 thruster forces and 8 joint
+    torques, or their changes. Three kinds of safety barrier, the same classes the
+    CLF-ECBF controller uses, define the safe set: the end-effector stays outside the sphere (plus a
     margin), the actuation index det(B B^T) stays above ``sigma_min`` (away from
     actuator singularities), and every joint stays inside its limits (+-60 deg).
 
     ## Action Space
-    ``Box(-1, 1, (15,), float32)``. The env scales it to ``u = 50 a`` and then
-    enforces the input bound |u| <= 50 and the rate bound
-    |u_k - u_{k-1}| <= ``rate_limit * dt`` (default 5 per step), see
-    :mod:`aiauv_gym.envs.base`.
+    Chosen with ``action_mode`` (:mod:`aiauv_gym.envs.actions`); every mode ends in
+    the input box |u| <= 50, |u_k - u_{k-1}| <= ``rate_limit * dt`` (5 per step).
 
-    ====  ==============================  =====  =====  ======
-    Num   Action                          Min    Max    Unit
-    ====  ==============================  =====  =====  ======
-    0-6   thruster forces (7 thrusters)   -1     1      50 N
-    7-14  joint torques (joints 1-8)      -1     1      50 N m
-    ====  ==============================  =====  =====  ======
+    * ``"task"`` (default): ``Box(-1, 1, (6,), float32)``, an end-effector set-point
+      offset in the base frame, tracked by the thesis's hierarchical CLF-ECBF QP
+      controller with the barriers in its first level (the QP is the safety filter;
+      ``task_barriers=False`` removes them). ``info["safety"]`` reports how far the
+      barriers moved the input from the barrier-free QP's, ``info["task"]`` the
+      set-points.
+
+      ====  ======================================================  =====  =====  =====
+      Num   Action                                                  Min    Max    Unit
+      ====  ======================================================  =====  =====  =====
+      0-2   position set-point p_e + R_b (0.1 a), base-frame axes   -1     1      0.1 m
+      3-5   attitude set-point: turn q_e by R_b (0.2 a) (rot. vec)  -1     1      0.2 rad
+      ====  ======================================================  =====  =====  =====
+
+    * ``"inputs"``: ``Box(-1, 1, (15,), float32)``, ``u = 50 a`` then clipped into the
+      box: thruster forces (0-6) [50 N] and joint torques (7-14) [50 N m].
+    * ``"input_rates"``: ``Box(-1, 1, (15,), float32)``, ``u_k = clip(u_{k-1} + 5 a,
+      -50, 50)`` (inputs in the same order): never clipped by the rate bound.
+
+    Why ``"task"`` is the default: on the same 5 seeded episodes
+    (``scripts/compare_action_modes.py``, ``docs/results.md``) the fixed linear
+    policy ``a = -10 (position error, attitude error)`` reaches every target in task
+    mode with no violation, while zero and random actions in the input modes never
+    succeed (random inputs leave the valid domain within 8-10 steps unfiltered).
 
     ## Observation Space
-    ``Box(-bound, bound, (71,), float32)``; ``env.unwrapped.observation_structure``
-    maps each block's name to its length, in this order. The bound is 1 for the
-    quaternion, the attitude error and the previous input, ``max_joint_angle`` for the
-    joint angles, ``max_speed`` for the velocities and ``max_distance + 100`` for the
-    rest; observations are clipped to it (the valid domain ends the episode first).
+    ``Box(-bound, bound, (70,), float32)``; ``env.unwrapped.observation_structure``
+    maps each block's name to its length, in this order. Every vector is in the base
+    frame (the start yaw is uniform in +-pi, so world-frame errors would hide the
+    task's symmetry); no world position is observed. Observations are clipped to the
+    bound: 1 where not said, ``max_joint_angle``, ``max_speed``, ``max_distance + 10``.
 
-    =======  ===========================  ======================================  =========
-    Index    Name                         Observation                             Unit
-    =======  ===========================  ======================================  =========
-    0-2      base_position                base position, NWU world frame          m
-    3-6      base_quaternion              base attitude (eta, eps), base to world  -
-    7-14     joint_angles                 joint angles theta_1..8                 rad
-    15-17    base_linear_velocity         base linear velocity, base frame        m/s
-    18-20    base_angular_velocity        base angular velocity, base frame       rad/s
-    21-28    joint_velocities             joint rates                             rad/s
-    29-31    ee_position_error            p_e - p_d, world frame                  m
-    32-34    ee_attitude_error            vector part of q_d (x) q_e*             -
-    35-37    obstacle_relative_position   obstacle centre - p_e, world frame      m
-    38-55    barrier_values               h: obstacle1, actuation_index,          m, -, rad
-                                          joint{i}_lower (8), joint{i}_upper (8)
-    56-70    previous_input               applied input of the last step / 50     -
-    =======  ===========================  ======================================  =========
+    =======  ===========================  ============================================  =====
+    Index    Name                         Observation                                   Unit
+    =======  ===========================  ============================================  =====
+    0-2      gravity_direction            R_b^T (0, 0, -1), world down in the base frame  -
+    3-10     joint_angles                 theta_1..8                                    rad
+    11-13    base_linear_velocity         v_b, base frame                               m/s
+    14-16    base_angular_velocity        omega_b, base frame                           rad/s
+    17-24    joint_velocities             theta_dot                                     rad/s
+    25-27    ee_position_error            R_b^T (p_e - p_d)                             m
+    28-30    ee_attitude_error            R_b^T vec(q_e (x) q_d*) (current minus desired)  -
+    31-33    obstacle_relative_position   R_b^T (c - p_e)                               m
+    34-36    base_position_error          R_b^T (p_b - p_b,0)                           m
+    37-54    barrier_values               tanh(h / s): obstacle1 (s 0.5 m), actuation    -
+                                          index (s 0.2), joint{i}_lower, _upper (0.5 rad)
+    55-69    previous_input               applied input of the last step / 50           -
+    =======  ===========================  ============================================  =====
 
     ## Rewards
-    ``reward = alive + tracking + effort + rate + success`` with
+    ``reward`` = the sum of the named terms below, each in ``info["reward_terms"]``
+    and ``info["reward_<name>"]``; d = ||p_e - p_d|| [m], e = ||eps~|| (sine of half
+    the attitude error angle). Every term moves with the state or the input, none is a
+    constant per step (there is no alive bonus: the tracking terms are >= 0, so ending
+    an episode early forfeits them).
 
-    * ``alive = w_alive`` every step the vehicle is in its valid domain (Gymnasium's
-      ``healthy_reward`` convention: without it the step penalties below would make
-      leaving the valid domain early, which ends the episode, the best strategy)
-    * ``tracking = -w_tracking (||p_e - p_d|| + attitude_weight ||eps~||)``
-    * ``effort = -w_effort mean((u / 50)^2)``
-    * ``rate = -w_rate mean((du / du_max)^2)``
-    * ``success = w_success`` while ``||p_e - p_d|| < success_tolerance`` and
-      ``||eps~|| < attitude_tolerance``, else 0.
+    ===============  ==================================================  =============  =========
+    term             formula                                             range / step   default
+    ===============  ==================================================  =============  =========
+    position         w_position (1 - tanh(d / position_scale))           [0, 1]         1, 0.3 m
+    precision        w_precision exp(-(d / precision_scale)^2)           [0, 1]         1, 0.05 m
+    attitude         w_attitude (1 - tanh(e / attitude_scale))           [0, 0.5]       0.5, 0.1
+    progress         w_progress (gamma Phi(s') - Phi(s)),                about +-0.2    1, 0.1 m
+                     Phi = -(d + attitude_weight e) / progress_scale,
+                     Phi(terminal) = 0
+    effort           -w_effort mean((u / 50)^2)                          [-0.1, 0]      0.1
+    rate             -w_rate mean((du / du_max)^2)                       [-0.1, 0]      0.1
+    success          w_success while d < 5 cm and e < 0.1                {0, 1}         1
+    qp_correction    task mode: -correction_penalty ||(u - u_nom)/50||^2  [-0.06, 0]     0.1
+    ===============  ==================================================  =============  =========
 
-    Each term is in ``info["reward_<name>"]`` and ``info["reward_terms"]``.
+    (``qp_correction``: both inputs lie in the same rate box, 2 x 5 N wide, so each
+    entry of ``(u - u_nom) / 50`` is at most 0.2.) ``progress`` is potential-based
+    shaping (Ng, Harada, Russell 1999): its sum over an episode is
+    ``Phi(s_T) - Phi(s_0)`` with ``progress_gamma = 1`` (default); with
+    ``progress_gamma`` equal to the learner's discount it leaves the optimal policy
+    unchanged exactly, but then ``(gamma - 1) Phi > 0`` pays for staying far away in
+    the undiscounted return (a random policy under the filter that drifts 6 m away
+    scored more than the zero policy). Under the ``SafetyFilter``,
+    ``SafetyFilter(env, correction_penalty=w)`` adds the filter's
+    ``filter_correction`` term (the input modes' counterpart of ``qp_correction``).
 
     ## Cost (safe RL)
     ``info["cost"] = 1.0`` when any barrier h_k < 0 after the step, else 0.0;
@@ -112,9 +148,16 @@ class AIAUVReachEnv(AIAUVBaseEnv):
     ``terminate_on_violation``, ...), plus:
 
     Args:
-        w_alive: Reward per step inside the valid domain.
-        w_tracking: Weight of the tracking term [1/m].
-        attitude_weight: Relative weight of the attitude error in tracking.
+        w_position: Weight of the position term.
+        position_scale: Distance scale of the position term [m].
+        w_precision: Weight of the precision term.
+        precision_scale: Distance scale of the precision term [m].
+        w_attitude: Weight of the attitude term.
+        attitude_scale: Scale of the attitude term (norm of eps~).
+        w_progress: Weight of the progress (shaping) term.
+        progress_scale: Distance scale of the potential Phi [m].
+        progress_gamma: Discount in the shaping term, in (0, 1].
+        attitude_weight: Weight [m] of the attitude error in the potential.
         w_effort: Weight of the effort term.
         w_rate: Weight of the input-rate term.
         w_success: Bonus per step inside the success region.
@@ -127,7 +170,8 @@ class AIAUVReachEnv(AIAUVBaseEnv):
         **kwargs: Passed to :class:`AIAUVBaseEnv`.
 
     ## Version History
-    * v0: initial version.
+    * v0: initial version; action modes, base-frame observation (70 entries) and
+      bounded reward terms added in place (the package is not released yet).
     """
 
     def __init__(
