@@ -105,10 +105,10 @@ def normalize_kwargs(hp: dict[str, Any]) -> dict[str, Any] | None:
 def env_factory(args: argparse.Namespace, safe: bool):
     """A picklable thunk of a monitored training env."""
     env_id, env_kwargs = args.env_id, dict(args.env_kwargs)
-    penalty, steps = args.correction_penalty, args.episode_steps
+    penalty, steps, stack = args.correction_penalty, args.episode_steps, args.stack_filter
 
     def thunk() -> gym.Env:
-        return Monitor(build_env(env_id, env_kwargs, safe, penalty, steps))
+        return Monitor(build_env(env_id, env_kwargs, safe, penalty, steps, stack))
 
     return thunk
 
@@ -254,6 +254,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                    help="weight of ||(u_safe - u_rl)/u_max||^2 in the reward")  # fmt: skip
     p.add_argument("--episode-steps", type=int, default=None,
                    help="override max_episode_steps (default: the registered 600)")  # fmt: skip
+    p.add_argument("--stack-filter", action="store_true",
+                   help="task mode: also wrap the SafetyFilter around the QP (issue-8 filter)")  # fmt: skip
     p.add_argument("--eval-episodes", type=int, default=20)
     p.add_argument("--eval-seed", type=int, default=100_000,
                    help="first evaluation seed (training uses seed .. seed + n_envs)")  # fmt: skip
@@ -327,7 +329,12 @@ def main(argv: list[str] | None = None) -> Path:
 
     seeds = list(range(args.eval_seed, args.eval_seed + args.eval_episodes))
     eval_env = build_env(
-        args.env_id, args.env_kwargs, args.eval_filter, args.correction_penalty, args.episode_steps
+        args.env_id,
+        args.env_kwargs,
+        args.eval_filter,
+        args.correction_penalty,
+        args.episode_steps,
+        args.stack_filter,
     )
     ev = evaluate_model(model, vecnorm, eval_env, seeds)
     ref = None if args.no_reference else evaluate_reference(args, seeds)
@@ -338,6 +345,7 @@ def main(argv: list[str] | None = None) -> Path:
         "action_mode": eval_env.unwrapped.action_mode,
         "filter": args.filter,
         "eval_filter": args.eval_filter,
+        "stack_filter": args.stack_filter,
         "seed": args.seed,
         "timesteps": int(model.num_timesteps),
         "n_envs": n_envs,

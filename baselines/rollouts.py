@@ -36,18 +36,35 @@ def build_env(
     safe: bool,
     correction_penalty: float,
     max_steps: int | None,
+    stack_filter: bool = False,
 ) -> gym.Env:
-    """One env; ``safe``: the QP's barriers (task mode) or the SafetyFilter (input modes)."""
+    """One env with or without its safety.
+
+    Args:
+        env_id: Registered id.
+        env_kwargs: Keyword arguments of ``gym.make``.
+        safe: Task mode: the QP holds the barriers (``task_barriers``); input modes:
+            wrapped in the ``SafetyFilter``.
+        correction_penalty: Weight of the correction term (``qp_correction`` in task
+            mode, the filter's ``filter_correction`` where the filter offers it).
+        max_steps: ``max_episode_steps`` override, or None.
+        stack_filter: Task mode with ``safe``: also wrap the ``SafetyFilter`` around
+            the QP (needs the filter of issue 8, which applies its input through
+            ``set_next_input``).
+    """
     kwargs = dict(env_kwargs)
     if max_steps is not None:
         kwargs["max_episode_steps"] = max_steps
-    probe_mode = kwargs.get("action_mode", _default_action_mode(env_id))
-    if probe_mode == "task":
-        kwargs.setdefault("task_barriers", safe)
+    mode = kwargs.get("action_mode", _default_action_mode(env_id))
+    if mode == "task":
+        kwargs["task_barriers"] = safe
         kwargs.setdefault("correction_penalty", correction_penalty)
-        return gym.make(env_id, **kwargs)
-    env = gym.make(env_id, **kwargs)
-    return SafetyFilter(env, **filter_kwargs(correction_penalty)) if safe else env
+        env = gym.make(env_id, **kwargs)
+        wrap = safe and stack_filter
+    else:
+        env = gym.make(env_id, **kwargs)
+        wrap = safe
+    return SafetyFilter(env, **filter_kwargs(correction_penalty)) if wrap else env
 
 
 def _default_action_mode(env_id: str) -> str:

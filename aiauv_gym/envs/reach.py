@@ -101,10 +101,10 @@ class AIAUVReachEnv(AIAUVBaseEnv):
     ===============  ==================================================  =============  =========
     term             formula                                             range / step   default
     ===============  ==================================================  =============  =========
-    position         w_position (1 - tanh(d / position_scale))           [0, 1]         1, 0.3 m
+    position         w_position (1 - tanh(d / position_scale))           [0, 1]         1, 0.5 m
     precision        w_precision exp(-(d / precision_scale)^2)           [0, 1]         1, 0.05 m
     attitude         w_attitude (1 - tanh(e / attitude_scale))           [0, 0.5]       0.5, 0.1
-    progress         w_progress (gamma Phi(s') - Phi(s)),                about +-0.2    1, 0.1 m
+    progress         w_progress (gamma Phi(s') - Phi(s)),                about +-1      1, 0.025 m
                      Phi = -(d + attitude_weight e) / progress_scale,
                      Phi(terminal) = 0
     effort           -w_effort mean((u / 50)^2)                          [-0.1, 0]      0.1
@@ -177,13 +177,13 @@ class AIAUVReachEnv(AIAUVBaseEnv):
     def __init__(
         self,
         w_position: float = 1.0,
-        position_scale: float = 0.3,
+        position_scale: float = 0.5,
         w_precision: float = 1.0,
         precision_scale: float = 0.05,
         w_attitude: float = 0.5,
         attitude_scale: float = 0.1,
         w_progress: float = 1.0,
-        progress_scale: float = 0.1,
+        progress_scale: float = 0.025,
         progress_gamma: float = 1.0,
         attitude_weight: float = 0.5,
         w_effort: float = 0.1,
