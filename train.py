@@ -255,7 +255,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--episode-steps", type=int, default=None,
                    help="override max_episode_steps (default: the registered 600)")  # fmt: skip
     p.add_argument("--stack-filter", action="store_true",
-                   help="task mode: also wrap the SafetyFilter around the QP (issue-8 filter)")  # fmt: skip
+                   help="task mode: also the SafetyFilter around the QP (issue 8)")  # fmt: skip
     p.add_argument("--eval-episodes", type=int, default=20)
     p.add_argument("--eval-seed", type=int, default=100_000,
                    help="first evaluation seed (training uses seed .. seed + n_envs)")  # fmt: skip
