@@ -13,7 +13,7 @@ ENV = "aiauv_gym/AIAUVReach-v0"
 
 @pytest.mark.parametrize("kind", ["hierarchical", "n_task"])
 def test_reference_policy_reaches_near_target(kind):
-    env = gym.make(ENV, target_distance=(0.3, 0.3))
+    env = gym.make(ENV, action_mode="inputs", target_distance=(0.3, 0.3))
     policy = ReferencePolicy(env, kind)
     obs, _ = env.reset(seed=1)
     start, reached = True, False
@@ -30,7 +30,9 @@ def test_reference_policy_reaches_near_target(kind):
 
 
 def test_policies_work_with_evaluate_policy_on_a_vec_env():
-    venv = DummyVecEnv([lambda: gym.make(ENV, max_episode_steps=5) for _ in range(2)])
+    venv = DummyVecEnv(
+        [lambda: gym.make(ENV, action_mode="inputs", max_episode_steps=5) for _ in range(2)]
+    )
     for policy in (RandomPolicy(), ZeroPolicy(), ReferencePolicy(venv)):
         mean, _ = evaluate_policy(policy, venv, n_eval_episodes=2, warn=False)
         assert np.isfinite(mean)

@@ -14,7 +14,7 @@ TOL = -1e-6
 
 
 def make(mode="single", **kw):
-    return SafetyFilter(gym.make(ENV, **kw), mode=mode)
+    return SafetyFilter(gym.make(ENV, action_mode="inputs", **kw), mode=mode)
 
 
 def run(env, policy, seeds, steps):
@@ -44,7 +44,7 @@ def test_safe_action_passes_unchanged():
 
 
 def test_info_fields_and_episode_summary():
-    env = SafetyFilter(gym.make(ENV, max_episode_steps=4))
+    env = SafetyFilter(gym.make(ENV, action_mode="inputs", max_episode_steps=4))
     env.reset(seed=0)
     for _ in range(4):
         *_, trunc, info = env.step(env.action_space.sample())
@@ -120,14 +120,14 @@ def test_worst_case_agents_keep_every_barrier_nonnegative(case):
 
 
 def test_plain_ecbf_rows_are_selectable_and_lose_invariance_under_the_rate_bound():
-    env = SafetyFilter(gym.make(ENV), barrier_model="ecbf")
+    env = SafetyFilter(gym.make(ENV, action_mode="inputs"), barrier_model="ecbf")
     lowest, _, fallbacks = episodes(env, WORST_CASES["joints_held_at_minus_1"], range(1))
     assert lowest < 0 and fallbacks > 0  # the failure the rate-aware rows remove
 
 
 def test_bad_barrier_model_raises():
     with pytest.raises(ConfigurationError):
-        SafetyFilter(gym.make(ENV), barrier_model="cbf")
+        SafetyFilter(gym.make(ENV, action_mode="inputs"), barrier_model="cbf")
 
 
 def test_inputs_that_satisfy_every_row_pass_unchanged():
@@ -202,7 +202,7 @@ def _make_filtered_env():
     from aiauv_gym.registration import register_envs as _register
 
     _register()
-    return SafetyFilter(gym.make(ENV))
+    return SafetyFilter(gym.make(ENV, action_mode="inputs"))
 
 
 def test_subproc_vec_env_runs_the_filter_in_worker_processes():
