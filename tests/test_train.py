@@ -90,7 +90,7 @@ def test_quick_run_writes_model_normalizer_episodes_and_summary(tmp_path):
 )
 def test_tiny_budget_writes_a_valid_summary(tmp_path, algo, flags):
     argv = ["--algo", algo, *flags, "--seed", "3", "--timesteps", "128", "--n-envs", "1"]
-    argv += ["--episode-steps", "16", "--eval-episodes", "2", "--no-progress"]
+    argv += ["--episode-steps", "16", "--eval-episodes", "2", "--no-progress", "--quick"]
     out = train.main([*argv, "--out", str(tmp_path)])
     s = json.loads((out / "summary.json").read_text())
     assert SUMMARY_KEYS <= set(s)
