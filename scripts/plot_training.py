@@ -67,7 +67,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("runs", nargs="+", type=Path)
     ap.add_argument("--out", type=Path, default=Path("docs/figures/training_curves.png"))
-    ap.add_argument("--bins", type=int, default=25)
+    ap.add_argument("--bins", type=int, default=15)
     args = ap.parse_args()
     groups: dict[str, list[Path]] = defaultdict(list)
     for run in args.runs:
@@ -85,9 +85,12 @@ def main() -> None:
         centres = 0.5 * (edges[1:] + edges[:-1]) / 1e3
         for ax, (key, _) in zip(axes, PANELS, strict=True):
             curves = np.array([binned(d["timestep"], d[key], edges) for d in data])
-            ax.plot(centres, np.nanmean(curves, axis=0), label=f"{name} ({len(runs)} seeds)")
+            ok = np.any(np.isfinite(curves), axis=0)  # bins where some seed ended an episode
+            mean = np.nanmean(curves[:, ok], axis=0)
+            ax.plot(centres[ok], mean, marker=".", label=f"{name} ({len(runs)} seeds)")
             if len(runs) > 1:
-                ax.fill_between(centres, np.nanmin(curves, 0), np.nanmax(curves, 0), alpha=0.2)
+                lo, hi = np.nanmin(curves[:, ok], 0), np.nanmax(curves[:, ok], 0)
+                ax.fill_between(centres[ok], lo, hi, alpha=0.2)
         sums = [json.loads((r / "summary.json").read_text()) for r in runs]
         ref = [s["reference_return"] for s in sums if s.get("reference_return") is not None]
         print(

@@ -157,7 +157,7 @@ def test_hyperparams_are_rl_zoo_entries_for_every_env_and_algo():
 @pytest.mark.slow
 def test_short_training_under_the_filter_beats_the_zero_policy(tmp_path):
     out = train.main(
-        ["--algo", "ppo", "--filter", "--seed", "0", "--timesteps", "40000", "--n-envs", "2"]
+        ["--algo", "ppo", "--filter", "--seed", "0", "--timesteps", "150000", "--n-envs", "4"]
         + ["--eval-episodes", "10", "--no-progress", "--out", str(tmp_path)]
     )
     s = json.loads((out / "summary.json").read_text())
