@@ -119,7 +119,7 @@ class ReferencePolicy:
         episode_start: np.ndarray | None = None,
         deterministic: bool = False,
     ) -> tuple[np.ndarray, Any]:
-        """SB3's predict: actions for one observation (shape (71,)) or a batch (n, 71)."""
+        """SB3's predict: actions for one observation (shape (70,)) or a batch (n, 70)."""
         obs = np.asarray(observation)
         if obs.ndim == 1:
             start = bool(np.any(episode_start)) if episode_start is not None else False

@@ -23,12 +23,12 @@ class AIAUVStationKeepingEnv(AIAUVReachEnv):
     filter) use, so forward invariance of the safe set is not guaranteed here.
 
     ## Action Space
-    As :class:`~aiauv_gym.envs.reach.AIAUVReachEnv`: ``Box(-1, 1, (15,), float32)``,
-    thrusters (0-6) then joints (7-14), scaled by 50 N / 50 N m, rate bound
-    ``rate_limit`` [N/s].
+    As :class:`~aiauv_gym.envs.reach.AIAUVReachEnv`: ``action_mode="task"`` (default;
+    end-effector set-point offsets, the QP holds the base at its start), ``"inputs"``
+    or ``"input_rates"``.
 
     ## Observation Space
-    As :class:`~aiauv_gym.envs.reach.AIAUVReachEnv` (71 entries, same table and
+    As :class:`~aiauv_gym.envs.reach.AIAUVReachEnv` (70 entries, same table and
     ``observation_structure``); the target is the start pose.
 
     ## Rewards
