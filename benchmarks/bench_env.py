@@ -72,23 +72,24 @@ def main() -> None:
     def zero_action(obs, rng, start):
         return np.zeros(15, np.float32)
 
-    raw = gym.make(ENV).unwrapped
-    filtered = SafetyFilter(gym.make(ENV).unwrapped)
-    small = SafetyFilter(gym.make(ENV).unwrapped)
-    zero = SafetyFilter(gym.make(ENV).unwrapped)
+    raw = gym.make(ENV, action_mode="inputs").unwrapped
+    filtered = SafetyFilter(gym.make(ENV, action_mode="inputs").unwrapped)
+    small = SafetyFilter(gym.make(ENV, action_mode="inputs").unwrapped)
+    zero = SafetyFilter(gym.make(ENV, action_mode="inputs").unwrapped)
     cert_time = {"random": [0.0, 0], "small": [0.0, 0], "zero": [0.0, 0]}
     for key, f in (("random", filtered), ("small", small), ("zero", zero)):
         inner = f.certifier.certify
 
-        def timed(x, u, inner=inner, acc=cert_time[key]):
+        def timed(x, u, margins=None, inner=inner, acc=cert_time[key]):
             t0 = time.perf_counter()
-            out = inner(x, u)
+            out = inner(x, u, margins)
             acc[0] += time.perf_counter() - t0
             acc[1] += 1
             return out
 
         f.certifier.certify = timed
-    ref_env = gym.make(ENV).unwrapped
+    ref_env = gym.make(ENV, action_mode="inputs").unwrapped
+    task_env = gym.make(ENV, action_mode="task").unwrapped
     ref = ReferencePolicy(ref_env)
 
     def ref_action(obs, rng, start):
@@ -100,6 +101,9 @@ def main() -> None:
         "env + SafetyFilter (small random actions)": Runner(small, small_action),
         "env + SafetyFilter (zero actions)": Runner(zero, zero_action),
         "env + reference controller (hierarchical)": Runner(ref_env, ref_action),
+        "task-mode env, QP with barriers (random set-points)": Runner(
+            task_env, lambda obs, rng, start: rng.uniform(-1, 1, 6).astype(np.float32)
+        ),
     }
     still = {}
     if args.ocean:

@@ -55,7 +55,7 @@ def main() -> None:
     rows = []
     start = time.perf_counter()
     for env_id, mode, adv, near in tqdm(jobs, desc="falsifier"):
-        env = gym.make(env_id)
+        env = gym.make(env_id, action_mode="inputs")
         if mode != "none":
             env = SafetyFilter(env, mode=mode)
         shoot = adv == "shooting"

@@ -25,7 +25,7 @@ from baselines import ReferencePolicy
 
 
 def run(env_id: str, policy: str, filtered: bool, mode: str, seed: int, steps: int) -> dict:
-    env = gym.make(env_id, max_episode_steps=steps)
+    env = gym.make(env_id, action_mode="inputs", max_episode_steps=steps)
     if filtered:
         env = SafetyFilter(env, mode=mode)
     ref = ReferencePolicy(env, "hierarchical") if policy == "reference" else None

@@ -94,11 +94,11 @@ def main() -> None:
         kwargs = conditions()[cond]
         margins = ROBUST if margin == "robust" else None
         row = {"condition": cond, "margins": margin}
-        env = SafetyFilter(gym.make(ENV, **kwargs), margins=margins)
+        env = SafetyFilter(gym.make(ENV, action_mode="inputs", **kwargs), margins=margins)
         row["reference"] = reference_run(env, seeds, args.steps)
         worst, viol, inter, n = np.inf, 0, 0, 0
         for adv in ("bang_bang", "toward_nearest", "pump"):
-            env = SafetyFilter(gym.make(ENV, **kwargs), margins=margins)
+            env = SafetyFilter(gym.make(ENV, action_mode="inputs", **kwargs), margins=margins)
             res = attack(env, adv, seeds, args.steps)
             worst = min(worst, min(res["min_barrier"][k] for k in KINDS))
             viol += res["violations"]

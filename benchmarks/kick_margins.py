@@ -48,7 +48,9 @@ def main() -> None:
     parser.add_argument("--every", type=int, default=10, help="test every k-th state")
     parser.add_argument("--horizon", type=int, default=40, help="rollout length [periods]")
     args = parser.parse_args()
-    env = SafetyFilter(gym.make("aiauv_gym/AIAUVStationKeeping-v0", kick_probability=0.0))
+    env = SafetyFilter(
+        gym.make("aiauv_gym/AIAUVStationKeeping-v0", action_mode="inputs", kick_probability=0.0)
+    )
     base = env.unwrapped
     kind = np.array(
         [

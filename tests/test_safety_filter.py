@@ -21,8 +21,13 @@ MODES = ("single", "hierarchical")
 TOL = -1e-6
 
 
+def mk(env_id=REACH, **kw):
+    """The env in inputs mode: the adversaries act on thruster forces and joint torques."""
+    return gym.make(env_id, action_mode=kw.pop("action_mode", "inputs"), **kw)
+
+
 def make(mode="single", env_id=REACH, **kw):
-    return SafetyFilter(gym.make(env_id), mode=mode, **kw)
+    return SafetyFilter(mk(env_id), mode=mode, **kw)
 
 
 # ------------------------------------------------------------------ safety
@@ -44,7 +49,7 @@ def test_falsifier_subset_finds_no_violation(env_id, mode, adversary):
 @pytest.mark.parametrize("mode", MODES)
 def test_the_attacks_are_real_without_the_filter(mode):
     # the same adversaries cross barriers on the unfiltered env within a few steps
-    res = attack(gym.make(REACH), "toward_nearest", seeds=[3], steps=25)
+    res = attack(mk(REACH), "toward_nearest", seeds=[3], steps=25)
     assert res["violations"] > 0
 
 
@@ -146,7 +151,7 @@ def test_small_random_actions_pass_while_far_from_every_barrier():
 
 
 def test_small_random_actions_violate_without_the_filter():
-    env = gym.make(REACH)
+    env = mk(REACH)
     rng = np.random.default_rng(0)
     lowest = np.inf
     for seed in range(2):
@@ -165,7 +170,7 @@ def test_reference_controller_through_the_filter_succeeds_as_without():
     for seed in (0, 1):
         returns, successes = [], []
         for filtered in (False, True):
-            env = gym.make(REACH, max_episode_steps=300)
+            env = mk(REACH, max_episode_steps=300)
             env = SafetyFilter(env) if filtered else env
             policy = ReferencePolicy(env, "hierarchical")
             obs, _ = env.reset(seed=seed)
@@ -183,7 +188,7 @@ def test_reference_controller_through_the_filter_succeeds_as_without():
 
 # ------------------------------------------------------------- the wrapper
 def test_info_fields_and_episode_summary():
-    env = SafetyFilter(gym.make(REACH, max_episode_steps=4))
+    env = SafetyFilter(mk(REACH, max_episode_steps=4))
     env.reset(seed=0)
     for _ in range(4):
         *_, trunc, info = env.step(env.action_space.sample())
@@ -218,7 +223,7 @@ def test_info_fields_and_episode_summary():
 @pytest.mark.parametrize("env_id", IDS)
 @pytest.mark.parametrize("mode", MODES)
 def test_check_env_passes_on_the_wrapped_env(env_id, mode):
-    check_env(SafetyFilter(gym.make(env_id).unwrapped, mode=mode), skip_render_check=True)
+    check_env(SafetyFilter(mk(env_id).unwrapped, mode=mode), skip_render_check=True)
 
 
 def _rollout(env, seed, steps, rng_seed=0):
@@ -256,10 +261,10 @@ def test_pickle_mid_episode_continues_bit_for_bit():
 
 def test_action_wrappers_below_the_filter_are_refused():
     with pytest.raises(ConfigurationError, match="RescaleAction"):
-        SafetyFilter(RescaleAction(gym.make(REACH), -2.0, 2.0))
+        SafetyFilter(RescaleAction(mk(REACH), -2.0, 2.0))
     with pytest.raises(ConfigurationError, match="TransformAction"):
-        SafetyFilter(TransformAction(gym.make(REACH), lambda a: -a, gym.make(REACH).action_space))
-    outside = RescaleAction(SafetyFilter(gym.make(REACH)), -2.0, 2.0)  # the supported order
+        SafetyFilter(TransformAction(mk(REACH), lambda a: -a, mk(REACH).action_space))
+    outside = RescaleAction(SafetyFilter(mk(REACH)), -2.0, 2.0)  # the supported order
     outside.reset(seed=0)
     *_, info = outside.step(np.full(15, 2.0, np.float32))
     np.testing.assert_allclose(info["safety"]["proposed_action"], 1.0)
@@ -271,7 +276,7 @@ def test_env_must_apply_the_filtered_input():
             self.env.unwrapped._next_input = None
             return self.env.step(action)
 
-    env = SafetyFilter(Swap(gym.make(REACH)))
+    env = SafetyFilter(Swap(mk(REACH)))
     env.reset(seed=0)
     with pytest.raises(RuntimeError, match="did not apply"):
         for _ in range(20):
@@ -279,7 +284,7 @@ def test_env_must_apply_the_filtered_input():
 
 
 def test_set_next_input_outside_the_box_raises():
-    base = gym.make(REACH).unwrapped
+    base = mk(REACH).unwrapped
     base.reset(seed=0)
     with pytest.raises(ConfigurationError, match="box"):
         base.set_next_input(np.full(15, 10.0))  # rate bound is 5 per step from rest
@@ -287,7 +292,7 @@ def test_set_next_input_outside_the_box_raises():
 
 def test_correction_penalty_is_a_named_reward_term():
     env = make(correction_penalty=2.0)
-    raw = gym.make(REACH)
+    raw = mk(REACH)
     env.reset(seed=0)
     raw.reset(seed=0)
     a = np.ones(15, np.float32)
@@ -323,11 +328,11 @@ def test_nan_and_inf_actions_raise():
 )
 def test_bad_configuration_raises(kwargs):
     with pytest.raises(ConfigurationError):
-        SafetyFilter(gym.make(REACH), **kwargs)
+        SafetyFilter(mk(REACH), **kwargs)
 
 
 def test_station_keeping_kicks_are_bounded_and_covered_by_margins():
-    env = gym.make(STATION, kick_probability=1.0).unwrapped
+    env = mk(STATION, kick_probability=1.0).unwrapped
     env.reset(seed=0)
     x = env.state
     for _ in range(50):
@@ -355,7 +360,7 @@ def _make_filtered_env():
     from aiauv_gym.registration import register_envs as _register
 
     _register()
-    return SafetyFilter(gym.make(REACH))
+    return SafetyFilter(gym.make(REACH, action_mode="inputs"))
 
 
 def test_subproc_vec_env_runs_the_filter_in_worker_processes():
@@ -371,3 +376,16 @@ def test_subproc_vec_env_runs_the_filter_in_worker_processes():
         assert all(i["min_barrier"] >= TOL for i in infos)
     finally:
         venv.close()
+
+
+@pytest.mark.parametrize("action_mode", ["task", "input_rates"])
+def test_filter_certifies_every_action_mode(action_mode):
+    env = SafetyFilter(mk(REACH, action_mode=action_mode))
+    check_env(SafetyFilter(mk(REACH, action_mode=action_mode).unwrapped), skip_render_check=True)
+    env.reset(seed=1)
+    rng = np.random.default_rng(1)
+    for _ in range(15):
+        a = rng.uniform(-1, 1, env.action_space.shape).astype(np.float32)
+        *_, info = env.step(a)
+        assert info["safety"]["certified"] and info["min_barrier"] >= TOL
+        assert np.array_equal(info["applied_input"], info["safety"]["applied_input"])

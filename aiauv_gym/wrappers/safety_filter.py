@@ -57,7 +57,7 @@ refused at construction. Put action wrappers outside:
 Example:
     >>> import gymnasium as gym, aiauv_gym
     >>> from aiauv_gym.wrappers import SafetyFilter
-    >>> env = SafetyFilter(gym.make("aiauv_gym/AIAUVReach-v0"))
+    >>> env = SafetyFilter(gym.make("aiauv_gym/AIAUVReach-v0", action_mode="inputs"))
     >>> obs, info = env.reset(seed=0)
     >>> obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
     >>> info["safety"]["certified"], info["safety"]["source"]
@@ -246,8 +246,9 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def step(self, action: np.ndarray):
         """Filter ``action`` (never modified in place), step the env, report in ``info``."""
         proposed = np.array(action, dtype=np.float64, copy=True)
-        if proposed.shape != (self.m,):
-            raise InputShapeError(f"action must have shape ({self.m},), got {proposed.shape}")
+        shape = self.action_space.shape
+        if proposed.shape != shape:
+            raise InputShapeError(f"action must have shape {shape}, got {proposed.shape}")
         if not np.isfinite(proposed).all():
             raise NonFiniteError(f"SafetyFilter got a NaN or infinite action: {proposed}")
         base = self.env.unwrapped
@@ -258,6 +259,8 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self.last_filter_time_s = time.perf_counter() - start
         base.set_next_input(u_safe)
         obs, reward, terminated, truncated, info = self.env.step(proposed)
+        if "safety" in info:  # the env's own layer (task mode's QP): kept beside ours
+            info["task_safety"] = info.pop("safety")
         applied = info.get("applied_input")
         if applied is None or not np.array_equal(applied, u_safe):
             raise RuntimeError(
@@ -271,7 +274,7 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
             "proposed_action": proposed,
             "proposed_input": u_cmd,
             "nominal_input": u_rl,
-            "applied_action": u_safe / u_max,
+            "applied_action": u_safe / u_max,  # the applied input as an inputs-mode action
             **decision,
             "intervened": bool(np.max(np.abs(diff)) > self.intervention_tol * u_max),
             "correction_norm": gap,
