@@ -37,9 +37,9 @@ from aiauv_gym.control.barriers import (
     SphereObstacleBarrier,
 )
 from aiauv_gym.control.context import ControlContext, build_context
-from aiauv_gym.envs.ocean import OceanConditions
 from aiauv_gym.envs.actions import ACTION_MODES, make_action_interface
-from aiauv_gym.errors import ConfigurationError, InputShapeError, NonFiniteError
+from aiauv_gym.envs.ocean import OceanConditions
+from aiauv_gym.errors import ConfigurationError, NonFiniteError
 from aiauv_gym.model import AIAUV
 from aiauv_gym.model.rotations import attitude_error_quaternion, quat_multiply, rot_to_quat
 
