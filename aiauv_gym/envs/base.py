@@ -106,9 +106,11 @@ class AIAUVBaseEnv(gym.Env):
             :class:`~aiauv_gym.model.current.CurrentModel` (copied per env).
         plant_params: :class:`~aiauv_gym.model.VehicleParams` of the simulated plant
             (model mismatch); ``env.model``, the nominal model, keeps the defaults.
-        observation_noise: Gaussian noise on the observation: an
-            :class:`~aiauv_gym.envs.ocean.ObservationNoise` (std, bias, delay) or its std
-            (a scalar, one per entry, or a dict by block of ``observation_structure``).
+        observation_noise: Sensor noise on the state, from which the observation is
+            then computed: an :class:`~aiauv_gym.envs.ocean.ObservationNoise` (std,
+            bias, delay, extra ``observation_std``) or its std alone (a scalar for
+            every state entry, a (29,) array, or a dict by block of
+            :func:`~aiauv_gym.envs.ocean.state_structure`).
         randomization: Per-episode draws of current, mismatch and noise level:
             ``None``, a name (``"ocean"``, ``"ocean:eval"``, ...), a dict, a JSON path or
             a :class:`~aiauv_gym.envs.ocean.DomainRandomization`.
@@ -213,6 +215,7 @@ class AIAUVBaseEnv(gym.Env):
             feedback=feedback,
         )
         self._renderer = None
+        self._est_ctx: ControlContext | None = None
         self._set_episode(self._default_episode())
 
     # ------------------------------------------------------------- layout
@@ -321,10 +324,11 @@ class AIAUVBaseEnv(gym.Env):
 
     @property
     def estimated_state(self) -> np.ndarray:
-        """The state as the noisy sensors see it. Shape (29,).
+        """The state as the noisy sensors see it, x_hat. Shape (29,).
 
-        The state block of the last observation (its first 29 entries, with noise, bias
-        and delay), quaternion normalised; :attr:`state` without observation noise.
+        The delayed true state plus bias and noise that the last observation was
+        computed from (:class:`~aiauv_gym.envs.ocean.ObservationNoise`), quaternion
+        normalised; :attr:`state` without observation noise.
         """
         return self._ocean.estimated_state(self._x)
 
@@ -341,8 +345,8 @@ class AIAUVBaseEnv(gym.Env):
     @property
     def feedback_context(self) -> ControlContext:
         """:attr:`context` at :attr:`feedback_state` (the nominal model's quantities)."""
-        if self._ocean.feedback == "estimated" and self._ocean.noisy:
-            return build_context(self.model, self.estimated_state, self._t)
+        if self._ocean.feedback == "estimated" and self._ocean.noisy and self._est_ctx is not None:
+            return self._est_ctx
         return self._ctx
 
     @property
@@ -453,13 +457,18 @@ class AIAUVBaseEnv(gym.Env):
         self._t = 0.0
         self._steps = 0
         self._start_position = self._x[:3].copy()
+        self._est_ctx = None
         self._update_context(ctx)
 
     def _update_context(self, ctx: ControlContext | None = None) -> None:
         self._ctx = build_context(self.model, self._x, self._t) if ctx is None else ctx
-        self._h = np.concatenate([b.values(self._ctx) for b in self._barriers])
-        self._pos_err = self._ctx.ee_position - self._target.position
-        self._att_err = attitude_error(self._target.quaternion, self._ctx.ee_rotation)
+        self._h, self._pos_err, self._att_err = self._measures(self._ctx)
+
+    def _measures(self, ctx: ControlContext) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Barrier values, EE position error p_e - p_d [m] and attitude error at ``ctx``."""
+        h = np.concatenate([b.values(ctx) for b in self._barriers])
+        pos_err = ctx.ee_position - self._target.position
+        return h, pos_err, attitude_error(self._target.quaternion, ctx.ee_rotation)
 
     # ---------------------------------------------------------------- step
     def scale_action(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -600,26 +609,43 @@ class AIAUVBaseEnv(gym.Env):
 
     # -------------------------------------------------------- observation
     def _observation(self) -> np.ndarray:
-        x, n_c, ctx = self._x, self.model.n_config, self._ctx
+        """The observation at the true state, or at the sensed estimate under noise."""
+        if self._ocean.noisy:
+            x_hat = self._ocean.sense(self._x)
+            self._est_ctx = build_context(self.model, x_hat, self._t)
+            obs = self._ocean.perturb(
+                self._observation_at(self._est_ctx, *self._measures(self._est_ctx))
+            )
+        else:
+            obs = self._observation_at(self._ctx, self._h, self._pos_err, self._att_err)
+        obs = obs.astype(np.float32)
+        space = self.observation_space
+        return np.minimum(np.maximum(obs, space.low), space.high)
+
+    def _observation_at(
+        self, ctx: ControlContext, h: np.ndarray, pos_err: np.ndarray, att_err: np.ndarray
+    ) -> np.ndarray:
+        """The float64 observation (not clipped) at the state ``ctx.x``.
+
+        Args:
+            ctx: Context at the state (true or estimated).
+            h, pos_err, att_err: :meth:`_measures` at ``ctx``.
+        """
+        x, n_c = ctx.x, self.model.n_config
         r_t = ctx.base_rotation.T  # world -> base frame
-        obs = np.concatenate(
+        return np.concatenate(
             [
                 -r_t[:, 2],  # gravity direction (world -z) in the base frame
                 x[7:n_c],
                 x[n_c:],
-                r_t @ self._pos_err,
-                r_t @ -self._att_err,
+                r_t @ pos_err,
+                r_t @ -att_err,
                 r_t @ (self._obstacles[0][0] - ctx.ee_position),
                 r_t @ (x[:3] - self._start_position),
-                np.tanh(self._h / self._barrier_scale),
+                np.tanh(h / self._barrier_scale),
                 self._u_prev / self.input_limit,
             ]
         )
-        if self._ocean.noisy:
-            obs = self._ocean.observe(obs)
-        obs = obs.astype(np.float32)
-        space = self.observation_space
-        return np.minimum(np.maximum(obs, space.low), space.high)
 
     def _barrier_dict(self) -> dict[str, float]:
         return dict(zip(self.barrier_names, map(float, self._h), strict=True))

@@ -16,9 +16,12 @@ those of an env without this module.
   :class:`~aiauv_gym.model.VehicleParams` (e.g. ``VehicleParams.eelume().perturbed(
   mass=1.2, thruster_gains=0.9, failed_thrusters=[3])``); same geometry as the nominal
   vehicle (link lengths, joint axes, thruster count), anything else may differ.
-* **Observation noise** (``observation_noise=``): :class:`ObservationNoise` (std and
-  bias per observation entry, a delay in steps), or its std alone (a scalar, a
-  (71,) array or a dict by block name of ``observation_structure``).
+* **Sensor noise** (``observation_noise=``): :class:`ObservationNoise`, acting on the
+  *state* as the vehicle's sensors measure it (std and bias per state entry, a delay
+  in steps, optional extra white noise per observation block), or its std alone (a
+  scalar, a (29,) array or a dict by block of :func:`state_structure`). The env
+  computes the observation from the estimated state with its normal observation
+  code, so every derived entry is consistent with the estimate.
 * **Randomisation** (``randomization=``): :class:`DomainRandomization`, a name of
   :data:`RANDOMIZATIONS` (``"ocean"``, ``"ocean:eval"``, ``"current"``, ...), a dict or
   a JSON file; it draws the current, the plant mismatch and the noise level at every
@@ -57,14 +60,31 @@ _SEED_KEY = 11  # spawn key of the disturbance generator (independent of env.np_
 
 
 # ----------------------------------------------------------------- noise
-def _per_entry(value: Any, structure: dict[str, int], name: str) -> np.ndarray:
+def state_structure(n_joints: int) -> dict[str, int]:
+    """Blocks of the state x (layout of :mod:`aiauv_gym.model.vehicle`) and their lengths.
+
+    ``base_position`` [m, NWU world], ``base_quaternion`` (eta, eps), ``joint_angles``
+    [rad], ``base_linear_velocity`` [m/s, base frame], ``base_angular_velocity``
+    [rad/s, base frame], ``joint_velocities`` [rad/s]; 13 + 2 n entries in all.
+    """
+    return {
+        "base_position": 3,
+        "base_quaternion": 4,
+        "joint_angles": n_joints,
+        "base_linear_velocity": 3,
+        "base_angular_velocity": 3,
+        "joint_velocities": n_joints,
+    }
+
+
+def _per_entry(value: Any, structure: dict[str, int], name: str, kind: str) -> np.ndarray:
     """A scalar, a full-length array or a ``{block: value}`` dict as one value per entry."""
     size = sum(structure.values())
     if isinstance(value, dict):
         unknown = set(value) - set(structure)
         if unknown:
             raise ConfigurationError(
-                f"{name}: unknown observation blocks {sorted(unknown)}; use {list(structure)}"
+                f"{name}: unknown {kind} blocks {sorted(unknown)}; use {list(structure)}"
             )
         parts = []
         for block, n in structure.items():
@@ -77,7 +97,8 @@ def _per_entry(value: Any, structure: dict[str, int], name: str) -> np.ndarray:
         arr = np.asarray(value, dtype=np.float64)
         if arr.shape not in ((), (size,)):
             raise ConfigurationError(
-                f"{name} must be a scalar, shape ({size},) or a dict by block, got {arr.shape}"
+                f"{name} must be a scalar, shape ({size},) or a dict by {kind} block, "
+                f"got {arr.shape}"
             )
         out = np.array(np.broadcast_to(arr, (size,)))
     if not np.all(np.isfinite(out)):
@@ -87,47 +108,65 @@ def _per_entry(value: Any, structure: dict[str, int], name: str) -> np.ndarray:
 
 @dataclass(frozen=True)
 class ObservationNoise:
-    """Gaussian noise, bias and delay of the observation.
+    """Noise, bias and delay of the sensed state, from which the observation is computed.
 
-    The observation the agent gets is ``o_k = o_true_{k-delay} + bias + std * n_k``,
-    n_k ~ N(0, I) drawn per step, then clipped to the observation space; before
-    ``delay`` steps have passed the reset observation stands in. Every entry gets
-    its own noise: the derived entries (end-effector errors, obstacle position,
-    barrier values) are their true values plus their own noise, not recomputed from
-    the noisy state. The first 29 entries (the state) with the quaternion normalised
-    are the env's ``estimated_state``.
+    Sensors measure the state: at every step the env forms the estimate
+    ``x_hat_k = x_{k-delay} + bias + std * n_k``, n_k ~ N(0, I) drawn per step, with
+    the quaternion renormalised (where it has noise or bias); before ``delay`` steps
+    have passed the reset state stands in. The observation is the env's observation
+    at ``x_hat_k`` (gravity direction, end-effector errors, obstacle position, base
+    position error and barrier values all from the estimate; the previous input is
+    known exactly), plus ``observation_std * m_k`` (m_k ~ N(0, I), not delayed) if
+    given, then clipped to the observation space. ``x_hat_k`` is the env's
+    ``estimated_state``.
 
     Attributes:
-        std: Standard deviation per entry, in the entry's unit (a scalar for all,
-            a (71,) array, or a dict ``{block name: scalar or array}`` of
-            ``observation_structure``, absent blocks noise-free).
-        bias: Constant offset per entry, same forms as ``std``.
-        delay: Delay of the observation [control steps], >= 0.
+        std: Standard deviation per state entry, in the entry's unit (a scalar for
+            all, a (29,) array, or a dict ``{block: scalar or array}`` of
+            :func:`state_structure`, absent blocks exact).
+        bias: Constant offset per state entry, same forms as ``std``.
+        delay: Delay of the sensed state [control steps], >= 0.
+        observation_std: Extra white noise per observation entry (a scalar, a (70,)
+            array or a dict by block of the env's ``observation_structure``), e.g.
+            an obstacle sonar's on ``obstacle_relative_position``; 0 (default) for
+            none. It does not enter ``estimated_state``.
     """
 
     std: Any = 0.0
     bias: Any = 0.0
     delay: int = 0
+    observation_std: Any = 0.0
 
     def arrays(self, structure: dict[str, int]) -> tuple[np.ndarray, np.ndarray]:
-        """``(std, bias)``, one entry per observation entry.
+        """``(std, bias)``, one entry per state entry of ``structure`` (:func:`state_structure`).
 
         Raises:
             ConfigurationError: For negative std, bad shapes, unknown blocks or delay < 0.
         """
-        std = _per_entry(self.std, structure, "observation noise std")
+        std = _per_entry(self.std, structure, "observation noise std", "state")
         if np.any(std < 0):
             raise ConfigurationError("observation noise std must be >= 0")
         if int(self.delay) != self.delay or self.delay < 0:
             raise ConfigurationError(f"observation delay must be an integer >= 0, got {self.delay}")
-        return std, _per_entry(self.bias, structure, "observation noise bias")
+        return std, _per_entry(self.bias, structure, "observation noise bias", "state")
+
+    def observation_arrays(self, structure: dict[str, int]) -> np.ndarray | None:
+        """``observation_std`` per entry of the env's ``observation_structure``; ``None`` if 0.
+
+        Raises:
+            ConfigurationError: For negative values, bad shapes or unknown blocks.
+        """
+        std = _per_entry(self.observation_std, structure, "observation_std", "observation")
+        if np.any(std < 0):
+            raise ConfigurationError("observation_std must be >= 0")
+        return std if np.any(std > 0) else None
 
     @classmethod
     def parse(cls, value: Any) -> ObservationNoise | None:
         """``None``, an :class:`ObservationNoise`, a dict of its fields, or a std alone."""
         if value is None or isinstance(value, ObservationNoise):
             return value
-        if isinstance(value, dict) and set(value) <= {"std", "bias", "delay"} and value:
+        if isinstance(value, dict) and value and set(value) <= {f.name for f in fields(cls)}:
             return cls(**value)
         return cls(std=value)
 
@@ -140,15 +179,13 @@ DEFAULT_SENSOR_NOISE = ObservationNoise(
         "base_linear_velocity": 0.01,
         "base_angular_velocity": 0.002,
         "joint_velocities": 0.005,
-        "ee_position_error": 0.02,
-        "ee_attitude_error": 0.002,
-        "obstacle_relative_position": 0.02,
-        "barrier_values": 0.002,
     }
 )
-"""Noise level 1 of the randomisation's ``noise_scale``: orders of magnitude of an
-acoustic/inertial navigation fix (2 cm, 0.1 deg), joint encoders (1 mrad), a DVL
-(1 cm/s) and a gyro; not from a data sheet. The previous input is known exactly."""
+"""Noise level 1 of the randomisation's ``noise_scale``, std per state block: orders of
+magnitude of an acoustic/inertial navigation fix (2 cm, 0.002 on the quaternion,
+about 0.2 deg), joint encoders (1 mrad), a DVL (1 cm/s), a gyro (0.002 rad/s) and
+differentiated encoders (0.005 rad/s); not from a data sheet. The observation's
+derived entries follow from the estimate; the previous input is known exactly."""
 
 
 # ---------------------------------------------------------- randomisation
@@ -196,8 +233,9 @@ class RandomizationRanges:
         thruster_gain: Factor on each thruster's thrust, drawn per thruster.
         thruster_failure_probability: Chance per episode that one thruster, drawn
             uniformly, produces no thrust.
-        noise_scale: Factor on the base noise std (the env's ``observation_noise``,
-            or :data:`DEFAULT_SENSOR_NOISE`); the bias and delay are kept.
+        noise_scale: Factor on the base noise std and ``observation_std`` (the
+            env's ``observation_noise``, or :data:`DEFAULT_SENSOR_NOISE`); the bias
+            and delay are kept.
     """
 
     current_speed: Any = (0.0, 0.0)
@@ -402,7 +440,7 @@ class OceanConditions:
 
     Args:
         model: The nominal model (kept by the env as ``env.model``).
-        structure: The env's ``observation_structure``.
+        structure: The env's ``observation_structure`` (for ``observation_std``).
         current: ``None``, a 3-vector [m/s] or a current model.
         plant_params: Parameters of the plant, or ``None`` for the nominal ones.
         observation_noise: See :meth:`ObservationNoise.parse`.
@@ -439,15 +477,18 @@ class OceanConditions:
             _check_geometry(model.params, plant_params)
         self.randomization = DomainRandomization.parse(randomization)
         self.noise = ObservationNoise.parse(observation_noise)
-        self._structure = dict(structure)
+        self.state_structure = state_structure(model.n_joints)
         base_noise = self.noise
         if base_noise is None and self.randomization is not None:
             base_noise = self.randomization.noise
-        self._std0, self._bias = (
-            base_noise.arrays(structure) if base_noise is not None else (None, None)
-        )
+        self._std0 = self._bias = self._obs_std0 = None
+        self._renormalise = False
+        if base_noise is not None:
+            self._std0, self._bias = base_noise.arrays(self.state_structure)
+            self._obs_std0 = base_noise.observation_arrays(dict(structure))
+            self._renormalise = bool(np.any(self._std0[3:7]) or np.any(self._bias[3:7]))
         self.delay = int(base_noise.delay) if base_noise is not None else 0
-        self._std = self._std0
+        self._std, self._obs_std = self._std0, self._obs_std0
         self.mismatch = plant_params is not None or self.randomization is not None
         self.active = self.mismatch or self.current_model is not None
         self.noisy = base_noise is not None
@@ -483,6 +524,8 @@ class OceanConditions:
             if self._std0 is not None:
                 scale = _draw(r.noise_scale, self._rng)
                 self._std = scale * self._std0
+                if self._obs_std0 is not None:
+                    self._obs_std = scale * self._obs_std0
                 self.episode["noise_scale"] = scale
             self.episode["split"] = self.randomization.split
         if current is not None:
@@ -547,19 +590,29 @@ class OceanConditions:
             current.step(dt)
             self.plant.set_current(current.velocity)
 
-    def observe(self, obs: np.ndarray) -> np.ndarray:
-        """The noisy, biased, delayed observation of a true float64 observation."""
-        self._history.append(obs)
+    def sense(self, x: np.ndarray) -> np.ndarray:
+        """The estimate x_hat of the true state ``x`` now: delayed, biased, noisy. Shape (29,).
+
+        Called once per observation (reset and every step); the env computes the
+        observation at the returned state.
+        """
+        self._history.append(x.copy())
         true = self._history[0]
-        out = true + self._bias + self._std * self._rng.normal(size=true.shape[0])
-        est = out[: self.n_state].copy()
-        norm = math.sqrt(float(est[3:7] @ est[3:7]))
-        est[3:7] = est[3:7] / norm if norm > 1e-9 else true[3:7]
+        est = true + self._bias + self._std * self._rng.normal(size=true.shape[0])
+        if self._renormalise:
+            norm = math.sqrt(float(est[3:7] @ est[3:7]))
+            est[3:7] = est[3:7] / norm if norm > 1e-9 else true[3:7]
         self._estimate = est
-        return out
+        return est.copy()
+
+    def perturb(self, obs: np.ndarray) -> np.ndarray:
+        """``obs`` plus the extra per-block noise ``observation_std`` (if any), float64."""
+        if self._obs_std is None:
+            return obs
+        return obs + self._obs_std * self._rng.normal(size=obs.shape[0])
 
     def estimated_state(self, true_state: np.ndarray) -> np.ndarray:
-        """The state block of the last noisy observation (the true state without noise)."""
+        """The last :meth:`sense` estimate (the true state before any, or without noise)."""
         if self._estimate is None:
             return true_state.copy()
         return self._estimate.copy()
