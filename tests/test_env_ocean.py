@@ -20,6 +20,14 @@ from aiauv_gym.registration import register_envs
 
 register_envs()
 REACH = "aiauv_gym/AIAUVReach-v0"
+
+
+def make_env(env_id, **kw):
+    """The env in inputs mode (these tests drive thruster forces and joint torques)."""
+    kw.setdefault("action_mode", "inputs")
+    return gym.make(env_id, **kw)
+
+
 KEEP = "aiauv_gym/AIAUVStationKeeping-v0"
 
 
@@ -41,18 +49,18 @@ def _rollout(env, seed=0, steps=20, actions=None):
 # ------------------------------------------------------------ still water
 @pytest.mark.parametrize("env_id", [REACH, KEEP])
 def test_defaults_step_the_nominal_model_itself(env_id):
-    base = gym.make(env_id).unwrapped
+    base = make_env(env_id).unwrapped
     assert base.plant is base.model
     assert not base.ocean.active and not base.ocean.noisy
     assert np.array_equal(base.current_velocity, np.zeros(3))
-    still = gym.make(env_id, current=(0.0, 0.0, 0.0)).unwrapped
+    still = make_env(env_id, current=(0.0, 0.0, 0.0)).unwrapped
     assert still.plant is still.model
 
 
 def test_a_separate_unperturbed_plant_changes_nothing_bit_for_bit():
     """The plant path (own AIAUV object) with nominal parameters: same rollout bit for bit."""
-    ref = _rollout(gym.make(REACH))
-    env = gym.make(REACH, plant_params=VehicleParams.eelume())
+    ref = _rollout(make_env(REACH))
+    env = make_env(REACH, plant_params=VehicleParams.eelume())
     assert env.unwrapped.plant is not env.unwrapped.model
     got = _rollout(env)
     assert np.array_equal(ref[0], got[0]) and np.array_equal(ref[1], got[1])
@@ -61,11 +69,11 @@ def test_a_separate_unperturbed_plant_changes_nothing_bit_for_bit():
 # --------------------------------------------------------------- current
 def test_constant_current_pushes_the_vehicle_and_the_nominal_model_does_not_know():
     c = np.array([0.4, -0.2, 0.0])
-    env = gym.make(REACH, current=c)
+    env = make_env(REACH, current=c)
     base = env.unwrapped
     zero = [np.zeros(15, np.float32)] * 40
     _, states, infos = _rollout(env, actions=zero, steps=40)
-    _, still, _ = _rollout(gym.make(REACH), actions=zero, steps=40)
+    _, still, _ = _rollout(make_env(REACH), actions=zero, steps=40)
     drift = states[-1, :3] - states[0, :3]
     assert drift @ c / np.linalg.norm(c) > 0.5  # m, in 4 s at 0.45 m/s
     assert np.linalg.norm(still[-1, :3] - still[0, :3]) < 1e-6
@@ -77,7 +85,7 @@ def test_constant_current_pushes_the_vehicle_and_the_nominal_model_does_not_know
 
 def test_gauss_markov_current_in_the_env_is_seeded_and_varies():
     def currents(seed):
-        env = gym.make(KEEP, current=GaussMarkovCurrent(mean_speed=0.3, speed_std=0.1))
+        env = make_env(KEEP, current=GaussMarkovCurrent(mean_speed=0.3, speed_std=0.1))
         _, _, infos = _rollout(env, seed=seed, steps=30)
         return np.array([i["current"] for i in infos])
 
@@ -88,8 +96,8 @@ def test_gauss_markov_current_in_the_env_is_seeded_and_varies():
 
 
 def test_same_seed_same_episode_with_and_without_disturbances():
-    plain = gym.make(REACH).unwrapped
-    noisy = gym.make(REACH, randomization="ocean", observation_noise=0.05).unwrapped
+    plain = make_env(REACH).unwrapped
+    noisy = make_env(REACH, randomization="ocean", observation_noise=0.05).unwrapped
     for seed in (0, 1, 2):
         plain.reset(seed=seed)
         noisy.reset(seed=seed)
@@ -100,7 +108,7 @@ def test_same_seed_same_episode_with_and_without_disturbances():
 
 def test_current_model_object_is_copied_per_env():
     gm = GaussMarkovCurrent(mean_speed=0.3)
-    e1, e2 = gym.make(REACH, current=gm).unwrapped, gym.make(REACH, current=gm).unwrapped
+    e1, e2 = make_env(REACH, current=gm).unwrapped, make_env(REACH, current=gm).unwrapped
     assert e1.ocean.current_model is not e2.ocean.current_model
     assert e1.ocean.current_model is not gm
 
@@ -109,23 +117,23 @@ def test_current_model_object_is_copied_per_env():
 def test_failed_thruster_in_the_plant_only():
     """Thruster 2 (surge) fails in the plant: its action moves nothing; the model keeps it."""
     params = VehicleParams.eelume().perturbed(failed_thrusters=[2])
-    env = gym.make(REACH, plant_params=params)
+    env = make_env(REACH, plant_params=params)
     base = env.unwrapped
     a = np.zeros(15, np.float32)
     a[2] = 1.0
     _, states, _ = _rollout(env, actions=[a] * 10, steps=10)
     assert np.max(np.abs(states[-1] - states[0])) < 1e-12
     assert base.model.params.thruster_gains is None
-    _, nominal, _ = _rollout(gym.make(REACH), actions=[a] * 10, steps=10)
+    _, nominal, _ = _rollout(make_env(REACH), actions=[a] * 10, steps=10)
     assert np.max(np.abs(nominal[-1, :3] - nominal[0, :3])) > 1e-3
 
 
 def test_plant_with_other_geometry_is_refused():
     params = VehicleParams.eelume(link_lengths=[0.6] * 9)
     with pytest.raises(ConfigurationError, match="plant_params"):
-        gym.make(REACH, plant_params=params)
+        make_env(REACH, plant_params=params)
     with pytest.raises(ConfigurationError, match="plant_params"):
-        gym.make(REACH, plant_params={"mass": 1.2})
+        make_env(REACH, plant_params={"mass": 1.2})
 
 
 @pytest.mark.parametrize(
@@ -145,14 +153,14 @@ def test_plant_with_other_geometry_is_refused():
 )
 def test_bad_kwargs_raise_configuration_errors(kwargs):
     with pytest.raises(ConfigurationError):
-        gym.make(REACH, **kwargs)
+        make_env(REACH, **kwargs)
 
 
 # ----------------------------------------------------------------- noise
 def test_observation_noise_statistics_and_estimated_state():
     std, bias = 0.01, 0.003
-    clean = gym.make(REACH, max_episode_steps=2000)
-    noisy = gym.make(REACH, observation_noise={"std": std, "bias": bias}, max_episode_steps=2000)
+    clean = make_env(REACH, max_episode_steps=2000)
+    noisy = make_env(REACH, observation_noise={"std": std, "bias": bias}, max_episode_steps=2000)
     zero = [np.zeros(15, np.float32)] * 400
     o_clean, s_clean, _ = _rollout(clean, actions=zero, steps=400)
     o_noisy, s_noisy, _ = _rollout(noisy, actions=zero, steps=400)
@@ -170,7 +178,7 @@ def test_observation_noise_statistics_and_estimated_state():
 
 
 def test_estimated_feedback_gives_the_noisy_state_and_its_context():
-    env = gym.make(REACH, observation_noise=0.01, feedback="estimated")
+    env = make_env(REACH, observation_noise=0.01, feedback="estimated")
     obs, _ = env.reset(seed=0)
     base = env.unwrapped
     fb = base.feedback_state
@@ -181,8 +189,8 @@ def test_estimated_feedback_gives_the_noisy_state_and_its_context():
 
 
 def test_noise_by_block_leaves_the_other_entries_exact():
-    clean = gym.make(REACH)
-    noisy = gym.make(REACH, observation_noise={"joint_angles": 0.01})
+    clean = make_env(REACH)
+    noisy = make_env(REACH, observation_noise={"joint_angles": 0.01})
     o_clean, _, _ = _rollout(clean, steps=5)
     o_noisy, _, _ = _rollout(noisy, steps=5)
     sl = slice(7, 15)
@@ -193,8 +201,8 @@ def test_noise_by_block_leaves_the_other_entries_exact():
 
 
 def test_observation_delay():
-    clean = gym.make(REACH)
-    late = gym.make(REACH, observation_noise=ObservationNoise(delay=2))
+    clean = make_env(REACH)
+    late = make_env(REACH, observation_noise=ObservationNoise(delay=2))
     o_clean, _, _ = _rollout(clean, steps=8)
     o_late, _, _ = _rollout(late, steps=8)
     assert np.array_equal(o_late[2:], o_clean[:-2])
@@ -203,7 +211,7 @@ def test_observation_delay():
 
 def test_noisy_env_is_seeded_bit_for_bit():
     def run(seed):
-        return _rollout(gym.make(REACH, observation_noise=0.02, randomization="ocean"), seed)[0]
+        return _rollout(make_env(REACH, observation_noise=0.02, randomization="ocean"), seed)[0]
 
     assert np.array_equal(run(3), run(3))
     assert not np.array_equal(run(3), run(4))
@@ -211,7 +219,7 @@ def test_noisy_env_is_seeded_bit_for_bit():
 
 # -------------------------------------------------------- randomisation
 def _draw_episodes(randomization, n=30):
-    env = gym.make(REACH, randomization=randomization).unwrapped
+    env = make_env(REACH, randomization=randomization).unwrapped
     out = []
     for k in range(n):
         env.reset(seed=k)
@@ -239,7 +247,7 @@ def test_train_and_eval_splits_draw_from_their_ranges():
 
 
 def test_randomized_plant_has_the_drawn_parameters():
-    env = gym.make(REACH, randomization="mismatch:eval").unwrapped
+    env = make_env(REACH, randomization="mismatch:eval").unwrapped
     env.reset(seed=7)
     ep = env.ocean.episode
     nominal = env.model.params
@@ -273,9 +281,9 @@ def test_randomization_from_dict_and_json_file(tmp_path):
 def test_named_configs_are_valid_and_their_noise_scales_the_base_noise():
     for name in RANDOMIZATIONS:
         for split in ("train", "eval"):
-            env = gym.make(REACH, randomization=f"{name}:{split}")
+            env = make_env(REACH, randomization=f"{name}:{split}")
             env.reset(seed=0)
-    env = gym.make(REACH, randomization="noise:eval").unwrapped
+    env = make_env(REACH, randomization="noise:eval").unwrapped
     env.reset(seed=1)
     std0, _ = DEFAULT_SENSOR_NOISE.arrays(env.observation_structure)
     np.testing.assert_allclose(env.ocean._std, env.ocean.episode["noise_scale"] * std0)
@@ -284,7 +292,7 @@ def test_named_configs_are_valid_and_their_noise_scales_the_base_noise():
 
 # --------------------------------------------------------------- pickling
 def test_env_with_everything_on_pickles_and_continues_identically():
-    env = gym.make(
+    env = make_env(
         KEEP,
         current=GaussMarkovCurrent(mean_speed=0.2),
         observation_noise=0.01,
@@ -311,6 +319,6 @@ def test_disturbed_env_passes_both_env_checkers():
 
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        env = gym.make(REACH, randomization="ocean", observation_noise=0.01, feedback="estimated")
+        env = make_env(REACH, randomization="ocean", observation_noise=0.01, feedback="estimated")
         check_env(env.unwrapped, skip_render_check=True)
         sb3_check_env(env.unwrapped)

@@ -15,6 +15,12 @@ register_envs()
 REACH = "aiauv_gym/AIAUVReach-v0"
 
 
+def make_env(env_id, **kw):
+    """The env in inputs mode (these tests drive thruster forces and joint torques)."""
+    kw.setdefault("action_mode", "inputs")
+    return gym.make(env_id, **kw)
+
+
 class _CostOnLastStep(gym.Env):
     """Three-step episodes; cost 1 on the last step only, 0 at reset and before."""
 
@@ -33,7 +39,7 @@ class _CostOnLastStep(gym.Env):
 
 
 def test_episode_cost_is_the_sum_of_step_costs_at_the_end():
-    env = gym.make(REACH, max_episode_steps=25)
+    env = make_env(REACH, max_episode_steps=25)
     assert any(isinstance(w, EpisodeCost) for w in _chain(env))
     env.reset(seed=0)
     rng = np.random.default_rng(0)
@@ -58,8 +64,8 @@ def _chain(env):
 
 
 def test_graded_cost_measures_how_far_the_barriers_are_crossed():
-    graded = gym.make(REACH, cost_type="graded")
-    plain = gym.make(REACH)
+    graded = make_env(REACH, cost_type="graded")
+    plain = make_env(REACH)
     graded.reset(seed=0)
     plain.reset(seed=0)
     rng = np.random.default_rng(0)
@@ -77,7 +83,7 @@ def test_graded_cost_measures_how_far_the_barriers_are_crossed():
 
 
 def test_safety_gymnasium_step_tuple():
-    env = SafetyGymnasiumStep(gym.make(REACH, max_episode_steps=5))
+    env = SafetyGymnasiumStep(make_env(REACH, max_episode_steps=5))
     env.reset(seed=0)
     out = env.step(env.action_space.sample())
     assert len(out) == 6
@@ -111,7 +117,7 @@ def test_vector_autoreset_keeps_the_cost_of_the_last_step(mode):
 
 def test_reference_policy_reads_the_env_state_under_normalize_observation():
     """Decoding the state from a normalised observation crossed a barrier within 6 steps."""
-    env = NormalizeObservation(gym.make(REACH))
+    env = NormalizeObservation(make_env(REACH))
     policy = ReferencePolicy(env)
     obs, _ = env.reset(seed=0)
     lowest = np.inf
@@ -125,7 +131,7 @@ def test_reference_policy_reads_the_env_state_under_normalize_observation():
 
 
 def test_reference_policy_acts_on_the_env_not_on_the_observation():
-    env = gym.make(REACH)
+    env = make_env(REACH)
     policy = ReferencePolicy(env)
     obs, _ = env.reset(seed=2)
     a1, _ = policy.predict(obs, episode_start=np.array([True]))
@@ -134,7 +140,7 @@ def test_reference_policy_acts_on_the_env_not_on_the_observation():
 
 
 def _reach_env():
-    return gym.make(REACH, max_episode_steps=50)
+    return make_env(REACH, max_episode_steps=50)
 
 
 def test_reference_policy_on_a_subprocess_vec_env_matches_the_in_process_one():
