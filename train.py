@@ -11,8 +11,9 @@ Defaults come from ``hyperparams/<algo>.yml`` (RL Zoo format, one entry per env 
 ``--hyperparams FILE`` picks another file), CLI options override them. The safety:
 for ``action_mode="task"`` (the env's default) the CLF-ECBF QP that tracks the
 agent's set-points holds the barriers, so ``--filter`` keeps them in the QP and
-``--no-filter`` removes them (env kwarg ``task_barriers``); for the input modes
-``--filter`` wraps :class:`aiauv_gym.wrappers.SafetyFilter`. Training runs
+``--no-filter`` removes them (env kwarg ``task_barriers``); ``--filter`` also wraps the
+certified :class:`aiauv_gym.wrappers.SafetyFilter` around the env, in every mode
+(``--no-stack-filter``: task mode with the QP's barriers alone). Training runs
 ``n_envs`` envs in a ``SubprocVecEnv`` under ``VecNormalize``.
 
 Writes to ``--out`` (default ``runs/<algo>_<filter|nofilter>_s<seed>``):
@@ -254,8 +255,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                    help="weight of ||(u_safe - u_rl)/u_max||^2 in the reward")  # fmt: skip
     p.add_argument("--episode-steps", type=int, default=None,
                    help="override max_episode_steps (default: the registered 600)")  # fmt: skip
-    p.add_argument("--stack-filter", action="store_true",
-                   help="task mode: also the SafetyFilter around the QP (issue 8)")  # fmt: skip
+    p.add_argument("--stack-filter", dest="stack_filter", action="store_true", default=True,
+                   help="task mode with --filter: the certified SafetyFilter around the QP "
+                        "(default)")  # fmt: skip
+    p.add_argument("--no-stack-filter", dest="stack_filter", action="store_false",
+                   help="task mode: only the QP's barriers (measured, not certified)")  # fmt: skip
     p.add_argument("--eval-episodes", type=int, default=20)
     p.add_argument("--eval-seed", type=int, default=100_000,
                    help="first evaluation seed (training uses seed .. seed + n_envs)")  # fmt: skip

@@ -24,19 +24,13 @@ from aiauv_gym.wrappers import SafetyFilter
 register_envs()
 
 
-def filter_kwargs(correction_penalty: float) -> dict[str, Any]:
-    """SafetyFilter kwargs this version of the filter takes (the correction penalty)."""
-    params = inspect.signature(SafetyFilter).parameters
-    return {"correction_penalty": correction_penalty} if "correction_penalty" in params else {}
-
-
 def build_env(
     env_id: str,
     env_kwargs: dict[str, Any],
     safe: bool,
     correction_penalty: float,
     max_steps: int | None,
-    stack_filter: bool = False,
+    stack_filter: bool = True,
 ) -> gym.Env:
     """One env with or without its safety.
 
@@ -48,9 +42,8 @@ def build_env(
         correction_penalty: Weight of the correction term (``qp_correction`` in task
             mode, the filter's ``filter_correction`` where the filter offers it).
         max_steps: ``max_episode_steps`` override, or None.
-        stack_filter: Task mode with ``safe``: also wrap the ``SafetyFilter`` around
-            the QP (needs the filter of issue 8, which applies its input through
-            ``set_next_input``).
+        stack_filter: Task mode with ``safe``: also wrap the certified ``SafetyFilter``
+            around the QP (default), which applies its input through ``set_next_input``.
     """
     kwargs = dict(env_kwargs)
     if max_steps is not None:
@@ -64,7 +57,7 @@ def build_env(
     else:
         env = gym.make(env_id, **kwargs)
         wrap = safe
-    return SafetyFilter(env, **filter_kwargs(correction_penalty)) if wrap else env
+    return SafetyFilter(env, correction_penalty=correction_penalty) if wrap else env
 
 
 def _default_action_mode(env_id: str) -> str:

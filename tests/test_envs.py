@@ -1,4 +1,3 @@
-import inspect
 import math
 import pickle
 import warnings
@@ -22,7 +21,6 @@ REACH = IDS[0]
 # The issue-8 filter (correction_penalty, set_next_input) passes check_env in every
 # action mode; the filter on main before it fails check_env (wall-clock info, warm
 # starts) and feeds its input back as an "inputs" action.
-NEW_FILTER = "correction_penalty" in inspect.signature(SafetyFilter).parameters
 
 
 @pytest.mark.parametrize("env_id", IDS)
@@ -161,7 +159,6 @@ def _linear_task_policy(env):
 
 
 @pytest.mark.parametrize("mode", ACTION_MODES)
-@pytest.mark.xfail(not NEW_FILTER, reason="needs the issue-8 SafetyFilter", strict=True)
 def test_check_env_under_the_safety_filter(mode):
     env = SafetyFilter(gym.make(REACH, action_mode=mode))
     check_env(env, skip_render_check=True)
