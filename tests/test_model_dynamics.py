@@ -350,7 +350,27 @@ def test_step_splits_into_equal_substeps(make_model, rng, random_state):
     for _ in range(5):
         y = model.step(y, u, 0.01)
     np.testing.assert_allclose(model.step(x, u, 0.05), y, atol=1e-13)
-    np.testing.assert_array_equal(x, model.step(x, u, 0.05) * 0 + x)  # input not mutated
+
+
+def test_step_does_not_mutate_its_arguments(make_model, rng, random_state):
+    """step, dynamics and terms leave x and u as they were (bit for bit), also for views."""
+    model = make_model(max_substep=0.01)
+    x = random_state(model, rng, speed=0.5)
+    x[3:7] *= 2.0  # a non-unit quaternion: the step normalises its own copy only
+    u = rng.uniform(-10.0, 10.0, model.n_inputs)
+    x_before, u_before = x.copy(), u.copy()
+    y = model.step(x, u, 0.05)
+    assert not np.shares_memory(y, x)
+    assert np.abs(y - x).max() > 1e-6  # the state did move
+    np.testing.assert_array_equal(x, x_before)
+    np.testing.assert_array_equal(u, u_before)
+    model.dynamics(x, u)
+    model.terms(x)
+    np.testing.assert_array_equal(x, x_before)
+    np.testing.assert_array_equal(u, u_before)
+    big = np.concatenate([x, u])  # views into one buffer
+    model.step(big[: x.size], big[x.size :], 0.05)
+    np.testing.assert_array_equal(big, np.concatenate([x_before, u_before]))
 
 
 def test_quaternion_stays_unit_along_a_rollout(make_model, rng, random_state):

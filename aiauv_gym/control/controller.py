@@ -19,8 +19,8 @@ Ready-made configurations of the thesis (Section 5.4):
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
@@ -31,6 +31,7 @@ from aiauv_gym.control.barriers import (
     JointLimitBarriers,
     SphereObstacleBarrier,
 )
+from aiauv_gym.control.conditioning import check_conditioning, condition_objective
 from aiauv_gym.control.context import ControlContext, build_context
 from aiauv_gym.control.hierarchy import (
     HierarchicalQP,
@@ -45,6 +46,7 @@ from aiauv_gym.control.tasks import (
     EndEffectorAttitudeTask,
     EndEffectorPositionTask,
     EqualityTask,
+    JointPostureTask,
     JointVelocityTask,
 )
 from aiauv_gym.errors import ConfigurationError
@@ -99,6 +101,16 @@ class CLFECBFController:
             directions orthogonal to dV/d(eta); in a sampled loop that leaks into
             the higher task between samples (docs/controller.md, choice 6).
             ``"outputs"`` implies every row that ``"clf"`` carries.
+        conditioning: How the nearly singular task objective is conditioned, one of
+            :data:`~aiauv_gym.control.conditioning.CONDITIONINGS` (see that module);
+            ``"none"`` by default (the thesis's objective).
+        conditioning_kappa: The conditioning's relative weight (for ``"floor"`` and
+            ``"ridge"``: the condition number of the objective's Hessian is kept
+            below about ``1 / conditioning_kappa``).
+        condition_levels: ``"last"`` (default): only the lowest level's objective is
+            conditioned, so the choice among inputs the objective does not tell apart
+            is made where nothing of higher priority is left to trade against it;
+            ``"all"``: every level's.
         output_tol: Absolute slack [units of y^(r): m/s^2, rad/s^2] added to the
             carried output rows, ``|A_i u - A_i u*| <= tol + carry_tol``: a little room
             for the lower levels, which the exact rows together with the barrier rows
@@ -118,6 +130,9 @@ class CLFECBFController:
         rate_penalty: float = 0.0,
         preserve: str = "clf",
         output_tol: float = 0.0,
+        conditioning: str = "none",
+        conditioning_kappa: float = 1e-4,
+        condition_levels: str = "last",
     ) -> None:
         if not levels or any(len(level) == 0 for level in levels):
             raise ConfigurationError("need at least one level and no empty level")
@@ -140,6 +155,14 @@ class CLFECBFController:
         self.du_max = float(du_max)
         self.regularization = float(regularization)
         self.rate_penalty = float(rate_penalty)
+        self.conditioning, self.conditioning_kappa = check_conditioning(
+            conditioning, conditioning_kappa
+        )
+        if condition_levels not in ("last", "all"):
+            raise ConfigurationError(
+                f"condition_levels must be 'last' or 'all', got {condition_levels!r}"
+            )
+        self.condition_levels = condition_levels
         if preserve not in PRESERVE_MODES:
             raise ConfigurationError(f"preserve must be one of {PRESERVE_MODES}, got {preserve!r}")
         self.preserve = preserve
@@ -196,16 +219,45 @@ class CLFECBFController:
             values.update(zip(b.names, map(float, h), strict=True))
         return values
 
-    def objective(self, ios: list) -> Objective:
-        """||A u + b||^2 over the stacked equality tasks (5.79), plus the regularization."""
+    def objectives(self, ios: list, ctx: ControlContext | None = None) -> list[Objective]:
+        """One objective per level: conditioned per ``condition_levels``.
+
+        Args:
+            ios: The tasks' :class:`~aiauv_gym.control.tasks.IOTerms`.
+            ctx: The step's context; needed for ``conditioning="internal_force"``
+                (the actuator matrix B).
+        """
+        n = len(self.levels)
+        conditioned = self.objective(ios, ctx)
+        if self.conditioning == "none" or self.condition_levels == "all" or n == 1:
+            return [conditioned] * n
+        plain = self.objective(ios, ctx, conditioned=False)
+        return [plain] * (n - 1) + [conditioned]
+
+    def objective(
+        self, ios: list, ctx: ControlContext | None = None, conditioned: bool = True
+    ) -> Objective:
+        """||A u + b||^2 over the stacked equality tasks (5.79), conditioned and regularised.
+
+        ``H = A^T A + R + (regularization + rate_penalty) I`` with R the conditioning
+        (:mod:`~aiauv_gym.control.conditioning`), ``c = 2 A^T b - 2 rate_penalty u_prev``.
+
+        Args:
+            ios: The tasks' :class:`~aiauv_gym.control.tasks.IOTerms`.
+            ctx: The step's context; needed for ``conditioning="internal_force"``
+                (the actuator matrix B).
+            conditioned: Apply the controller's ``conditioning`` (False: only the
+                absolute regularization and the rate penalty).
+        """
         A = np.vstack([io.A for io in ios])
         b = np.concatenate([io.b for io in ios])
-        obj = Objective.from_virtual_input(A, b)
-        m = A.shape[1]
+        H = A.T @ A
+        if conditioned and self.conditioning != "none":
+            B = None if ctx is None else ctx.terms.B
+            H = condition_objective(H, self.conditioning, self.conditioning_kappa, B)
         lam = self.rate_penalty
-        return Objective(
-            obj.H + (self.regularization + lam) * np.eye(m), obj.c - 2.0 * lam * self.u_prev
-        )
+        H[np.diag_indices_from(H)] += self.regularization + lam
+        return Objective(H, 2.0 * (A.T @ b) - 2.0 * lam * self.u_prev)
 
     def compute(self, x: np.ndarray, t: float = 0.0) -> ControlStep:
         """One control step at state x and time t [s]; updates the rate-bound anchor."""
@@ -229,9 +281,21 @@ class CLFECBFController:
                     outs[id(item)] = out
                     bar_rows.extend(item.rows(ctx, out))
             levels.append(Level(clf_rows, bar_rows, np.vstack(task_rows) if outputs else None))
-        result = self.qp.solve(levels, self.objective(list(ios.values())), self.u_prev)
+        result = self.qp.solve(levels, self.objectives(list(ios.values()), ctx), self.u_prev)
         self.u_prev = result.u.copy()
         return ControlStep(result.u, result, errors, self._barrier_values(ctx, outs), ctx)
+
+
+#: CLF-row normalisation per thesis task (docs/controller.md, choice 2): the tracking
+#: tasks' rows are divided by sqrt(V); the joint-velocity task (relative degree 1,
+#: a damping task) keeps the literal row, whose sqrt(V) form is a relay in the
+#: direction of theta_dot around theta_dot = 0 and makes the N-task QP chatter.
+DEFAULT_NORMALIZATION: dict[str, str] = {
+    "ee_position": "sqrt",
+    "ee_attitude": "sqrt",
+    "base_position": "sqrt",
+    "joint_velocity": "none",
+}
 
 
 @dataclass(frozen=True)
@@ -241,6 +305,12 @@ class ThesisGains:
     ``tightening`` is the sampling margin of every barrier row (in each barrier's
     units, see :class:`~aiauv_gym.control.barriers.Barrier`); the thesis has none,
     1e-3 keeps the sampled closed loop inside the true safe set (docs/controller.md).
+    ``clf_normalization`` is one mode of
+    :data:`~aiauv_gym.control.tasks.base.NORMALIZATIONS` for every task or a mapping
+    task name -> mode (default :data:`DEFAULT_NORMALIZATION`); ``clf_value_offset``
+    is V0 of the ``"smooth"`` rows. ``posture_epsilon`` (None: no posture task) and
+    ``posture_weight`` configure the optional :class:`JointPostureTask` (literal CLF
+    row), which the ready-made controllers put at their lowest priority.
     """
 
     epsilon: tuple[float, float, float, float] = (1.2, 0.2, 1.2, 0.5)
@@ -249,7 +319,12 @@ class ThesisGains:
     sigma_min: float = 0.1
     obstacle_margin: float = 0.02
     tightening: float = 1e-3
-    clf_normalization: str = "sqrt"
+    clf_normalization: str | Mapping[str, str] = field(
+        default_factory=lambda: dict(DEFAULT_NORMALIZATION)
+    )
+    clf_value_offset: float = 1e-6
+    posture_epsilon: float | None = None
+    posture_weight: float = 1.0
 
 
 class ThesisTasks(NamedTuple):
@@ -260,6 +335,26 @@ class ThesisTasks(NamedTuple):
     base_position: BasePositionTask
     joint_velocity: JointVelocityTask
     barriers: list[Barrier]
+    posture: JointPostureTask | None = None
+
+
+THESIS_TASK_NAMES = ("ee_position", "ee_attitude", "base_position", "joint_velocity")
+
+
+def task_normalizations(spec: str | Mapping[str, str]) -> dict[str, str]:
+    """CLF-row normalisation per thesis task: one mode for all, or a mode per task name.
+
+    Raises:
+        ConfigurationError: For a mapping that does not name exactly the four tasks.
+    """
+    if isinstance(spec, str):
+        return dict.fromkeys(THESIS_TASK_NAMES, spec)
+    spec = dict(spec)
+    if set(spec) != set(THESIS_TASK_NAMES):
+        raise ConfigurationError(
+            f"clf_normalization per task must name exactly {THESIS_TASK_NAMES}, got {sorted(spec)}"
+        )
+    return spec
 
 
 def thesis_tasks(
@@ -297,21 +392,37 @@ def thesis_tasks(
     barriers.append(
         JointLimitBarriers(model.params.joint_limits, gains=g.ecbf_gains, tightening=g.tightening)
     )
-    norm = {"normalization": g.clf_normalization}
-    return ThesisTasks(
-        EndEffectorPositionTask(eps[0], w[0], **norm),
-        EndEffectorAttitudeTask(eps[1], w[1], **norm),
-        BasePositionTask(eps[2], w[2], **norm),
-        JointVelocityTask(model.n_joints, epsilon=eps[3], weight=w[3], **norm),
+    norm = task_normalizations(g.clf_normalization)
+    tasks = ThesisTasks(
+        EndEffectorPositionTask(eps[0], w[0], normalization=norm["ee_position"]),
+        EndEffectorAttitudeTask(eps[1], w[1], normalization=norm["ee_attitude"]),
+        BasePositionTask(eps[2], w[2], normalization=norm["base_position"]),
+        JointVelocityTask(
+            model.n_joints, epsilon=eps[3], weight=w[3], normalization=norm["joint_velocity"]
+        ),
         barriers,
+        None
+        if g.posture_epsilon is None
+        else JointPostureTask(model.n_joints, g.posture_epsilon, g.posture_weight),
     )
+    if not g.clf_value_offset > 0:
+        raise ConfigurationError(f"clf_value_offset must be positive, got {g.clf_value_offset}")
+    for task in tasks[:4]:
+        task.value_offset = float(g.clf_value_offset)
+    return tasks
 
 
 PRESERVE_MODES = ("clf", "outputs")
 
 #: Defaults of the ready-made controllers beyond the thesis's numbers (measured in
-#: ``docs/controller.md``): a small penalty on input changes against chattering.
-RECOMMENDED: dict[str, float] = {"rate_penalty": 1e-2}
+#: ``docs/controller.md``, choice 1): the objective's Hessian gets an eigenvalue floor
+#: of 1e-4 times its largest eigenvalue on the lowest level; no penalty on input
+#: changes (the thesis has none; with the conditioning it is not needed).
+RECOMMENDED: dict[str, object] = {
+    "rate_penalty": 0.0,
+    "conditioning": "floor",
+    "conditioning_kappa": 1e-4,
+}
 
 
 def hierarchical_controller(
@@ -326,6 +437,8 @@ def hierarchical_controller(
     kwargs = {**RECOMMENDED, "preserve": "outputs", "output_tol": 1e-4, **kwargs}
     level1 = [*tasks.barriers, tasks.ee_position, tasks.ee_attitude]
     level2 = [tasks.base_position, tasks.joint_velocity]
+    if tasks.posture is not None:
+        level2.append(tasks.posture)
     return CLFECBFController(model, [level1, level2], **kwargs)
 
 
@@ -342,4 +455,6 @@ def n_task_controller(model: AIAUV, tasks: ThesisTasks, **kwargs: object) -> CLF
         tasks.base_position,
         tasks.joint_velocity,
     ]
+    if tasks.posture is not None:
+        level.append(tasks.posture)
     return CLFECBFController(model, [level], **kwargs)

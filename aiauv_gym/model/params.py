@@ -6,8 +6,11 @@ All quantities are SI: lengths [m], volumes [m^3], masses [kg], inertias
 expressed in that link's frame, whose origin is the joint at the link's back end
 (link 1: the tail end), with x along the link and z up when the vehicle is level.
 
-The default vehicle is the Eelume-class AIAUV of ``shared/spec/VEHICLE.md``:
-:meth:`VehicleParams.eelume`. Derived quantities (masses of neutrally buoyant
+The default vehicle is the Eelume-class AIAUV documented in ``docs/vehicle.md``
+(data, frames and conventions): :meth:`VehicleParams.eelume`. The model follows
+E. A. Basso, "Dynamic Task Priority Control of Articulated Intervention AUVs Using
+Control Lyapunov and Control Barrier Function based Quadratic Programs", Master's
+thesis, NTNU, 2019, Chapter 4. Derived quantities (masses of neutrally buoyant
 links, inertias of solid cylinders, added mass of eq. (4.59), strip-theory damping)
 are computed from the primary parameters, never typed in.
 """
@@ -258,7 +261,7 @@ class VehicleParams:
     def quadratic_damping(self) -> np.ndarray:
         """Quadratic damping coefficients d_quad per link, order (x, y, z, roll, pitch, yaw).
 
-        Strip theory for a cylinder (VEHICLE.md): surge 0.5 rho C_f (2 pi r l) [kg/m],
+        Strip theory for a cylinder (docs/vehicle.md): surge 0.5 rho C_f (2 pi r l) [kg/m],
         sway/heave 0.5 rho C_d (2 r l) [kg/m], pitch/yaw about the link origin
         rho C_d r l^4 / 4 [kg m^2], no roll term. Zero when ``damping`` is off.
         Shape (L, 6).
@@ -303,7 +306,7 @@ class VehicleParams:
     # --------------------------------------------------------- constructors
     @classmethod
     def eelume(cls, **overrides: object) -> VehicleParams:
-        """The default 9-link, 8-joint, 7-thruster vehicle of VEHICLE.md.
+        """The default 9-link, 8-joint, 7-thruster vehicle of docs/vehicle.md.
 
         Odd joints (1, 3, 5, 7) rotate about z, even joints about y, limits
         +-60 deg. Keyword arguments override any field.
@@ -313,7 +316,7 @@ class VehicleParams:
         axes = [[0.0, 0.0, 1.0] if j % 2 == 0 else [0.0, 1.0, 0.0] for j in range(8)]
         limit = np.deg2rad(60.0)
         ex, ey, ez = [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]
-        thrusters = [  # (link number as in VEHICLE.md, direction, x position)
+        thrusters = [  # (link number as in docs/vehicle.md, direction, x position)
             (3, ez, 0.237),
             (3, ey, 0.347),
             (5, ex, 0.278),

@@ -99,15 +99,37 @@ def plot_overview(log: ScenarioLog, cfg: ScenarioConfig, path: Path) -> Path:
     ax.legend(ncol=4)
     for c, lab in enumerate("NWU"):
         line = axes[2, 0].plot(t, log.ee_position[:, c], label=f"{lab}")[0]
+        axes[2, 0].plot(t, log.ref_position[:, c], ls="--", lw=1.0, color=line.get_color())
         axes[2, 0].plot(t, log.setpoint_position[:, c], ls=":", color=line.get_color())
         line = axes[2, 1].plot(t, log.x[:, c], label=f"{lab}")[0]
         axes[2, 1].axhline(log.base_target[c], ls=":", color=line.get_color())
-    axes[2, 0].set_ylabel("EE position [m] (dotted: set-point)")
+    axes[2, 0].set_ylabel("EE position [m]\n(dashed: $p_d(t)$, dotted: set-point)")
     axes[2, 1].set_ylabel("base position [m] (dotted: set-point)")
     for ax in axes[2]:
         ax.set_xlabel("t [s]")
         ax.legend(ncol=3)
     fig.suptitle(f"Thesis scenario, {log.controller} controller")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_inputs(log: ScenarioLog, path: Path) -> Path:
+    """Thruster forces and joint torques over time (like the thesis's input figures)."""
+    n = (log.x.shape[1] - 13) // 2
+    p = log.u.shape[1] - n
+    fig, axes = plt.subplots(3, 1, figsize=(13, 9), sharex=True)
+    for i in range(p):
+        axes[0].plot(log.t, log.u[:, i], lw=0.8, label=f"$u_{{t,{i + 1}}}$")
+    axes[0].set_ylabel("thruster forces [N]")
+    axes[0].legend(ncol=p, fontsize=8, loc="upper right")
+    for j in range(n):
+        axes[1].plot(log.t, log.u[:, p + j], lw=0.8, label=f"$\\tau_{j + 1}$")
+    axes[1].set_ylabel("joint torques [N m]")
+    axes[1].legend(ncol=n, fontsize=8, loc="upper right")
+    axes[2].plot(log.t, log.internal_force, lw=0.8, color="k")
+    axes[2].set_ylabel("internal force $\\|N^T u\\|$\n(null space of $B$) [N]")
+    axes[2].set_xlabel("t [s]")
+    fig.suptitle(f"Control inputs, {log.controller} controller")
     fig.tight_layout()
     return _save(fig, path)
 

@@ -34,7 +34,9 @@ class ScenarioLog:
         u: Applied input. Shape (N, m).
         ee_position: End-effector position [m]. Shape (N, 3).
         ee_quaternion: End-effector attitude (sign aligned with the set-point). Shape (N, 4).
-        ref_position: Filtered (reference-model) position [m]. Shape (N, 3).
+        ref_position: Filtered (reference-model) position p_d(t) [m]. Shape (N, 3).
+        ref_quaternion: Filtered attitude q_d(t) (sign aligned with the set-point).
+            Shape (N, 4).
         setpoint_position: Raw set-point position [m]. Shape (N, 3).
         setpoint_quaternion: Raw set-point attitude. Shape (N, 4).
         segment: Index of the active set-point. Shape (N,).
@@ -46,7 +48,12 @@ class ScenarioLog:
         rung: Fallback rung per step. Shape (N,).
         base_target: Base set-point [m]. Shape (3,).
         joint_limits: Joint limits [rad]. Shape (n, 2).
-        wall_time_s: Wall time of the whole run [s].
+        internal_force: Size of the input's component in the null space of the
+            actuator matrix B(theta), ``||N^T u||`` [N, N m]. Shape (N,).
+        wall_time_s: Wall time of the control loop [s], the warm-up step excluded.
+        compile_time_s: Wall time of the warm-up step (one controller and one model
+            step before the loop: on a fresh checkout it compiles the numba kernels,
+            afterwards it loads them from the cache) [s].
     """
 
     controller: str
@@ -56,6 +63,7 @@ class ScenarioLog:
     ee_position: np.ndarray
     ee_quaternion: np.ndarray
     ref_position: np.ndarray
+    ref_quaternion: np.ndarray
     setpoint_position: np.ndarray
     setpoint_quaternion: np.ndarray
     segment: np.ndarray
@@ -67,7 +75,9 @@ class ScenarioLog:
     rung: np.ndarray
     base_target: np.ndarray
     joint_limits: np.ndarray
+    internal_force: np.ndarray
     wall_time_s: float
+    compile_time_s: float = 0.0
 
     def save(self, path: str) -> None:
         """Write the log as a compressed ``.npz``."""
@@ -77,7 +87,14 @@ class ScenarioLog:
 def make_controller(name: str, model: AIAUV, cfg: ScenarioConfig) -> CLFECBFController:
     """The named controller with the scenario's tasks, gains and bounds."""
     tasks = thesis_tasks(model, cfg.obstacle_list, cfg.gains)
-    common = {"u_max": cfg.u_max, "du_max": cfg.du_max, "rate_penalty": cfg.rate_penalty}
+    common = {
+        "u_max": cfg.u_max,
+        "du_max": cfg.du_max,
+        "rate_penalty": cfg.rate_penalty,
+        "conditioning": cfg.conditioning,
+        "conditioning_kappa": cfg.conditioning_kappa,
+        "condition_levels": cfg.condition_levels,
+    }
     if name == "hierarchical":
         return hierarchical_controller(
             model, tasks, preserve=cfg.preserve, output_tol=cfg.output_tol, **common
@@ -89,6 +106,31 @@ def make_controller(name: str, model: AIAUV, cfg: ScenarioConfig) -> CLFECBFCont
 
 def _aligned(q: np.ndarray, like: np.ndarray) -> np.ndarray:
     return q if q @ like >= 0 else -q
+
+
+def internal_force(B: np.ndarray, u: np.ndarray) -> float:
+    """``||u - B^+ B u||``: the size of u's component in the null space of B [N, N m].
+
+    Input that moves nothing: thrusts and joint torques that cancel out. B has full
+    row rank wherever the actuation-index barrier holds; elsewhere a least-squares
+    solve is used.
+    """
+    bbt = B @ B.T
+    try:
+        w = np.linalg.solve(bbt, B @ u)
+    except np.linalg.LinAlgError:
+        w = np.linalg.lstsq(bbt, B @ u, rcond=None)[0]
+    return float(np.linalg.norm(u - B.T @ w))
+
+
+def _warm_up(ctrl: CLFECBFController, model: AIAUV, x: np.ndarray, dt: float) -> float:
+    """One controller and one model step, thrown away; returns their wall time [s]."""
+    start = time.perf_counter()
+    step = ctrl.compute(x, 0.0)
+    model.step(x, step.u, dt)
+    internal_force(step.context.terms.B, step.u)
+    ctrl.reset()
+    return time.perf_counter() - start
 
 
 def run_scenario(cfg: ScenarioConfig, controller: str, progress: bool = True) -> ScenarioLog:
@@ -104,13 +146,18 @@ def run_scenario(cfg: ScenarioConfig, controller: str, progress: bool = True) ->
     ctrl.check_initial_state(x)
     setpoints = cfg.setpoints(model)
     ctrl.task("base_position").set_reference(cfg.base_target(model))
+    if any(t.name == "joint_posture" for t in ctrl.tasks):  # prefer the start's posture
+        ctrl.task("joint_posture").set_reference(x[7 : model.n_config])
     pose0 = model.end_effector_pose(x[: model.n_config])
     ref = PoseReference(cfg.reference["damping"], cfg.reference["natural_frequency"])
     target = ref.reset(pose0[:3, 3], rot_to_quat(pose0[:3, :3]))
     n, dt = cfg.n_steps, cfg.control_period
     rows: dict[str, list] = {
-        k: [] for k in ("x", "u", "pe", "qe", "pr", "sp", "sq", "seg", "h", "e", "ts", "rung")
+        k: [] for k in ("x", "u", "pe", "qe", "pr", "qr", "sp", "sq", "seg", "h", "e", "ts", "rung")
     }
+    rows["null"] = []
+    _set_targets(ctrl, target)
+    compile_time = _warm_up(ctrl, model, x, dt)
     start = time.perf_counter()
     for k in tqdm(
         range(n), desc=f"{controller:>12}", disable=not progress, unit="step", mininterval=0.5
@@ -118,12 +165,7 @@ def run_scenario(cfg: ScenarioConfig, controller: str, progress: bool = True) ->
         t = k * dt
         seg = active_setpoint(setpoints, t)
         sp = setpoints[seg]
-        ctrl.task("ee_position").set_reference(
-            target.position, target.velocity, target.acceleration
-        )
-        ctrl.task("ee_attitude").set_reference(
-            target.quaternion, target.angular_velocity, target.angular_acceleration
-        )
+        _set_targets(ctrl, target)
         step = ctrl.compute(x, t)
         ctx = step.context
         rows["x"].append(x)
@@ -131,6 +173,8 @@ def run_scenario(cfg: ScenarioConfig, controller: str, progress: bool = True) ->
         rows["pe"].append(ctx.ee_position)
         rows["qe"].append(_aligned(rot_to_quat(ctx.ee_rotation), sp.quaternion))
         rows["pr"].append(target.position)
+        rows["qr"].append(_aligned(target.quaternion, sp.quaternion))
+        rows["null"].append(internal_force(ctx.terms.B, step.u))
         rows["sp"].append(sp.position)
         rows["sq"].append(sp.quaternion)
         rows["seg"].append(seg)
@@ -149,6 +193,7 @@ def run_scenario(cfg: ScenarioConfig, controller: str, progress: bool = True) ->
         ee_position=np.array(rows["pe"]),
         ee_quaternion=np.array(rows["qe"]),
         ref_position=np.array(rows["pr"]),
+        ref_quaternion=np.array(rows["qr"]),
         setpoint_position=np.array(rows["sp"]),
         setpoint_quaternion=np.array(rows["sq"]),
         segment=np.array(rows["seg"]),
@@ -160,7 +205,17 @@ def run_scenario(cfg: ScenarioConfig, controller: str, progress: bool = True) ->
         rung=np.array(rows["rung"]),
         base_target=cfg.base_target(model),
         joint_limits=np.asarray(model.params.joint_limits),
+        internal_force=np.array(rows["null"]),
         wall_time_s=wall,
+        compile_time_s=compile_time,
+    )
+
+
+def _set_targets(ctrl: CLFECBFController, target) -> None:
+    """Hand the reference model's pose and its derivatives to the end-effector tasks."""
+    ctrl.task("ee_position").set_reference(target.position, target.velocity, target.acceleration)
+    ctrl.task("ee_attitude").set_reference(
+        target.quaternion, target.angular_velocity, target.angular_acceleration
     )
 
 

@@ -24,6 +24,13 @@ stalls at centimetres (measured in ``docs/controller.md``). The set of inputs th
 meet the row with delta = 0 is unchanged. ``normalization="value"`` divides by V
 instead (a relative decay rate, more aggressive at large errors) and
 ``normalization="none"`` gives the literal row.
+
+Near zero error the ``"sqrt"`` row is a relay: ``L_g V / sqrt(V)`` has the size of
+``dV/d(eta)/sqrt(V)``, which does not go to zero with the error, only its direction
+changes, so the slack cost jumps with the error's direction. ``"smooth"`` divides
+by ``sqrt(V + V0)`` (``value_offset`` V0, default 1e-6, an error of about 1 mm for
+the end-effector position task): the ``"sqrt"`` row for errors well above V0, the
+literal row scaled by ``1/sqrt(V0)`` near zero, smooth in between.
 """
 
 from __future__ import annotations
@@ -40,7 +47,7 @@ from aiauv_gym.control.context import ControlContext
 from aiauv_gym.control.hierarchy import CLFRow
 from aiauv_gym.errors import ParameterError
 
-NORMALIZATIONS = ("sqrt", "value", "none")
+NORMALIZATIONS = ("sqrt", "smooth", "value", "none")
 
 
 class TaskOutput(NamedTuple):
@@ -76,9 +83,11 @@ class EqualityTask(ABC):
         relative_degree: 1 or 2.
         epsilon: RES-CLF rate parameter eps_i (5.66); smaller is faster.
         weight: Slack penalty w_i of the CLF row (Table 5.2).
-        normalization: ``"sqrt"`` (default), ``"value"`` or ``"none"`` (see the module
-            docstring).
-        value_floor: Smallest V used in the normalisation.
+        normalization: ``"sqrt"`` (default), ``"smooth"``, ``"value"`` or ``"none"``
+            (see the module docstring).
+        value_floor: Smallest V used in the ``"sqrt"`` and ``"value"`` normalisations.
+        value_offset: V0 of the ``"smooth"`` normalisation (a public attribute that
+            may be changed later).
     """
 
     def __init__(
@@ -90,6 +99,7 @@ class EqualityTask(ABC):
         weight: float,
         normalization: str = "sqrt",
         value_floor: float = 1e-8,
+        value_offset: float = 1e-6,
     ):
         if not weight > 0:
             raise ParameterError(f"task {name!r}: weight must be positive, got {weight}")
@@ -106,6 +116,11 @@ class EqualityTask(ABC):
             )
         self.normalization = normalization
         self.value_floor = float(value_floor)
+        if not value_offset > 0:
+            raise ParameterError(
+                f"task {name!r}: value_offset must be positive, got {value_offset}"
+            )
+        self.value_offset = float(value_offset)
         self.clf = RESCLF(dim, relative_degree, epsilon)
 
     @abstractmethod
@@ -123,7 +138,10 @@ class EqualityTask(ABC):
         """The relaxed RES-CLF row L_f V + L_g V u <= -gamma/eps V + delta (5.69)."""
         io = self.io_terms(ctx) if io is None else io
         a, rhs, v = self.clf.row_terms(io.eta, io.A, io.b)
-        if self.normalization != "none":
+        if self.normalization == "smooth":
+            scale = 1.0 / math.sqrt(v + self.value_offset)
+            a, rhs = a * scale, rhs * scale
+        elif self.normalization != "none":
             v = max(v, self.value_floor)
             scale = 1.0 / (math.sqrt(v) if self.normalization == "sqrt" else v)
             a, rhs = a * scale, rhs * scale
