@@ -109,10 +109,10 @@ def naive_level(level: Level, obj, lo, hi, carried: tuple | None) -> np.ndarray:
     return np.clip(u.value, lo, hi)
 
 
-def naive_hierarchy(levels: list[Level], obj, lo, hi, tol: float) -> np.ndarray:
+def naive_hierarchy(levels: list[Level], objs: list, lo, hi, tol: float) -> np.ndarray:
     """Level 1, then level 2 with the carried rows, each rebuilt in cvxpy."""
-    u1 = naive_level(levels[0], obj, lo, hi, None)
-    return naive_level(levels[1], obj, lo, hi, carried_rows(levels[0], u1, tol))
+    u1 = naive_level(levels[0], objs[0], lo, hi, None)
+    return naive_level(levels[1], objs[1], lo, hi, carried_rows(levels[0], u1, tol))
 
 
 def carried_rows(level: Level, u_above: np.ndarray, tol: float) -> tuple:
@@ -124,8 +124,8 @@ def carried_rows(level: Level, u_above: np.ndarray, tol: float) -> tuple:
     return G, g + tol * (1.0 + np.abs(g))
 
 
-def problems(hqp, levels, obj, u_prev, first_u):
-    """The QPProblems of both levels as the hierarchy assembles them."""
+def problems(hqp, levels, objs, u_prev, first_u):
+    """The QPProblems of both levels as the hierarchy assembles them (one objective each)."""
     m = hqp.m
     lo, hi = hqp.box(u_prev)
     box = hq._Box(lo, hi, -hqp.u_max, hqp.u_max)
@@ -133,7 +133,7 @@ def problems(hqp, levels, obj, u_prev, first_u):
     out, G, h = [], np.zeros((0, m)), np.zeros(0)
     for k, r in enumerate(rows):
         soft = ~np.isnan(r.bar_k)
-        out.append(hq._assemble(r, soft, obj, box, G, h))
+        out.append(hq._assemble(r, soft, objs[k], box, G, h))
         if k == 0 and first_u is not None:
             G = np.vstack([r.clf_a, -r.bar_a, r.task_a, -r.task_a])
             g = G @ first_u
@@ -141,13 +141,13 @@ def problems(hqp, levels, obj, u_prev, first_u):
     return out
 
 
-def param_hierarchy(solvers, hqp, levels, obj, u_prev) -> np.ndarray:
+def param_hierarchy(solvers, hqp, levels, objs, u_prev) -> np.ndarray:
     """Level 1 then level 2 through persistent Parameter-based cvxpy problems."""
     m = hqp.m
     lo, hi = hqp.box(u_prev)
-    pr1 = problems(hqp, levels[:1], obj, u_prev, None)[0]
+    pr1 = problems(hqp, levels[:1], objs, u_prev, None)[0]
     u1 = np.clip(solvers[0].solve(*pr1).z[:m], lo, hi)
-    pr2 = problems(hqp, levels, obj, u_prev, u1)[1]
+    pr2 = problems(hqp, levels, objs, u_prev, u1)[1]
     return np.clip(solvers[1].solve(*pr2).z[:m], lo, hi)
 
 
@@ -173,7 +173,7 @@ def qp_ways(hier, data) -> dict[str, list[float]]:
         ctx = hier.compute(x).context
         levels = [Level(*rows_of(level, ctx, hier.preserve)) for level in hier.levels]
         hier.u_prev = u_prev.copy()
-        obj = hier.objective([t.io_terms(ctx) for t in hier.tasks])
+        obj = hier.objectives([t.io_terms(ctx) for t in hier.tasks], ctx)  # one per level
         lo, hi = hqp.box(u_prev)
         t, res = timed(partial(hqp.solve, levels, obj, u_prev))
         times["fast"].append(t)
@@ -186,11 +186,11 @@ def qp_ways(hier, data) -> dict[str, list[float]]:
         t, _ = timed(partial(param_hierarchy, solvers, hqp, levels, obj, u_prev))
         times["param"].append(t)
         merged = hq.merge_levels(levels)
-        t, _ = timed(partial(naive_level, merged, obj, lo, hi, None))
+        t, _ = timed(partial(naive_level, merged, obj[-1], lo, hi, None))
         times["ntask_naive"].append(t)
         pr1 = problems(hqp, levels[:1], obj, u_prev, None)[0]
         z1 = res.levels[0].z
-        u1n = naive_level(levels[0], obj, lo, hi, None)
+        u1n = naive_level(levels[0], obj[0], lo, hi, None)
         f_naive = pr1.objective(
             np.r_[u1n, np.maximum(0, [r.a @ u1n - r.b for r in levels[0].clf_rows])]
         )
@@ -235,7 +235,7 @@ def split(ctrl, data) -> dict[str, list[float]]:
             levels.append(Level(clf, bars, outputs))
         ctrl.u_prev = u_prev.copy()
         s = time.perf_counter()
-        ctrl.qp.solve(levels, ctrl.objective(ios), u_prev)
+        ctrl.qp.solve(levels, ctrl.objectives(ios, ctx), u_prev)
         parts["qp"].append(time.perf_counter() - s)
         parts["context"].append(t1 - t0)
         parts["tasks"].append(t_task)
@@ -343,8 +343,11 @@ def main() -> None:
     if args.no_scenario:
         return
     print("\n## Full 400-s scenario (run_scenario, progress=False)\n")
-    print("| controller | wall [s] | realtime factor | QP median / p95 [ms] | target |")
-    print("|---|---:|---:|---:|---|")
+    print(
+        "| controller | wall [s] | realtime factor | QP median / p95 [ms] | "
+        "warm-up step (compile or cache load) [s] | target |"
+    )
+    print("|---|---:|---:|---:|---:|---|")
     for name in ("hierarchical", "n_task"):
         log = run_scenario(cfg, name, progress=False)
         met = compute_metrics(log, cfg)
@@ -352,7 +355,8 @@ def main() -> None:
         verdict = "meets" if log.wall_time_s <= TARGET_SCENARIO_S else "MISSES"
         print(
             f"| {name} | {log.wall_time_s:.1f} | {met['realtime_factor']:.0f}x | "
-            f"{st['median']:.2f} / {st['p95']:.2f} | <= {TARGET_SCENARIO_S:.0f} s ({verdict}) |"
+            f"{st['median']:.2f} / {st['p95']:.2f} | {met['compile_time_s']:.1f} | "
+            f"<= {TARGET_SCENARIO_S:.0f} s ({verdict}) |"
         )
 
 

@@ -35,6 +35,10 @@ def _mm(value: float | None, digits: int = 1) -> str:
     return "-" if value is None else f"{1e3 * value:.{digits}f}"
 
 
+def _num(value: float | None, digits: int) -> str:
+    return "-" if value is None else f"{value:.{digits}f}"
+
+
 def segment_table(metrics: dict) -> str:
     """Per segment: reference lag, and per controller tracking error / set-point error."""
     first = metrics[next(iter(metrics))]
@@ -66,6 +70,11 @@ def segment_table(metrics: dict) -> str:
     return "\n".join(lines)
 
 
+def _claims(m: dict) -> str:
+    bad = [k for k, v in m["claims"].items() if v is not True]
+    return "all" if not bad else "not: " + ", ".join(bad)
+
+
 def summary_table(metrics: dict) -> str:
     """The run's other headline numbers, one row each."""
     keys = [k for k, _ in CONTROLLERS if k in metrics]
@@ -91,7 +100,7 @@ def summary_table(metrics: dict) -> str:
         ),
         (
             "base position error max, 380-400 s [m]",
-            lambda m: f"{m['base_position_error_max_380_400']:.2f}",
+            lambda m: _num(m["base_position_error_max_380_400"], 2),
         ),
         (
             "base position error max over the reachable segments [m]",
@@ -128,10 +137,7 @@ def summary_table(metrics: dict) -> str:
             lambda m: f"{m['wall_time_s']:.1f} ({m['realtime_factor']:.0f}x)",
         ),
         ("warm-up step (numba compile or cache load) [s]", lambda m: f"{m['compile_time_s']:.1f}"),
-        (
-            "headline claims held (see below)",
-            lambda m: "yes" if all(m["claims"].values()) else f"no: {m['claims']}",
-        ),
+        ("headline claims held (see below)", _claims),
     ]
     head = "| metric | " + " | ".join(dict(CONTROLLERS)[k] for k in keys) + " |"
     lines = [head, "|---|" + "---:|" * len(keys)]

@@ -162,3 +162,33 @@ def test_task_normalizations():
     )
     with pytest.raises(ConfigurationError, match="exactly"):
         task_normalizations({"ee_position": "sqrt"})
+
+
+def test_posture_task_output_and_placement(eelume):
+    """theta - theta_d with y'' = theta'': A = [0 I] M^-1 B; lowest level of both controllers."""
+    from aiauv_gym.control.tasks import JointPostureTask
+    from aiauv_gym.scenario.runner import internal_force
+
+    rng = np.random.default_rng(4)
+    x = eelume.initial_state(p=BASE0, theta=THETA0)
+    x[21:] = rng.normal(scale=0.1, size=8)
+    ctx = build_context(eelume, x)
+    task = JointPostureTask(8)
+    task.set_reference(THETA0 + 0.1)
+    io = task.io_terms(ctx)
+    np.testing.assert_allclose(io.eta[:8], -0.1 * np.ones(8))
+    np.testing.assert_allclose(io.eta[8:], x[21:])
+    u = rng.normal(size=15)
+    theta_ddot = eelume.dynamics(x, u)[21:]
+    np.testing.assert_allclose(io.A @ u + io.b, theta_ddot, atol=1e-10)
+    tasks = thesis_tasks(eelume, gains=ThesisGains(posture_epsilon=2.0, posture_weight=0.5))
+    assert tasks.posture is not None and tasks.posture.weight == 0.5
+    hier = hierarchical_controller(eelume, tasks)
+    assert tasks.posture in hier.levels[-1] and tasks.posture not in hier.levels[0]
+    assert tasks.posture in n_task_controller(eelume, tasks).levels[0]
+    assert thesis_tasks(eelume).posture is None  # off by default
+    # The internal force is u's component in null(B): zero for B^T w, all of n.
+    B = ctx.terms.B
+    assert internal_force(B, B.T @ rng.normal(size=14)) < 1e-10
+    n = internal_force_basis(B)[:, 0]
+    assert internal_force(B, 3.0 * n) == pytest.approx(3.0, rel=1e-9)

@@ -232,6 +232,13 @@ def test_three_link_closed_loop_keeps_barriers_and_reaches_target(seed):
 # -------------------------------------------------------------- short scenario run
 CONTRACT_KEYS = {
     "min_barrier": dict,
+    "ee_tracking_error_end_of_segment": list,
+    "ee_attitude_tracking_error_end_of_segment": list,
+    "reference_lag_end_of_segment": list,
+    "claims": dict,
+    "compile_time_s": float,
+    "internal_force_max": float,
+    "rate_bound_active_fraction": float,
     "ee_position_error_end_of_segment": list,
     "ee_attitude_error_end_of_segment": list,
     "segment_reachable": list,
@@ -246,7 +253,12 @@ CONTRACT_KEYS = {
 def check_contract(metrics: dict, n_segments: int) -> None:
     for key, kind in CONTRACT_KEYS.items():
         assert isinstance(metrics[key], kind), key
-    for key in ("ee_position_error_end_of_segment", "ee_attitude_error_end_of_segment"):
+    for key in (
+        "ee_position_error_end_of_segment",
+        "ee_attitude_error_end_of_segment",
+        "ee_tracking_error_end_of_segment",
+        "reference_lag_end_of_segment",
+    ):
         assert len(metrics[key]) == n_segments
         assert all(v is None or (isinstance(v, float) and v >= 0) for v in metrics[key])
     assert len(metrics["segment_reachable"]) == n_segments
@@ -290,7 +302,7 @@ def test_cli_writes_metrics_and_figures(tmp_path):
     n_segments = len(ScenarioConfig.load().segments)
     for name, m in metrics.items():
         check_contract(m, n_segments)
-        for fig in (f"overview_{name}.png", f"path3d_{name}.png"):
+        for fig in (f"overview_{name}.png", f"path3d_{name}.png", f"inputs_{name}.png"):
             assert (out / fig).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", fig
         assert (out / f"log_{name}.npz").stat().st_size > 0
 

@@ -206,3 +206,34 @@ def test_perturbed_starts_stay_within_their_box():
     assert all(a.initial_state == b.initial_state for a, b in zip(cfgs, again, strict=True))
     with pytest.raises(ConfigurationError):
         perturbed_configs(cfg, -1)
+
+
+def test_readme_tables_are_written_from_the_run(tmp_path):
+    """scripts/readme_tables.py fills the marked README blocks from metrics.json."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "scripts" / "readme_tables.py"
+    spec = importlib.util.spec_from_file_location("readme_tables", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    run = tmp_path / "run"
+    assert scenario_main(["--duration", "2", "--out", str(run), "--no-progress"]) == 0
+    readme = tmp_path / "README.md"
+    readme.write_text(
+        "intro\n<!-- scenario-table:start -->\nold\n<!-- scenario-table:end -->\n"
+        "<!-- scenario-ensemble:start -->\n<!-- scenario-ensemble:end -->\nrest\n"
+    )
+    figures = tmp_path / "figures"
+    args = ["--readme", str(readme), "--figures", str(figures)]
+    assert mod.main([str(run), *args]) == 0
+    text = readme.read_text()
+    metrics = json.loads((run / "metrics.json").read_text())
+    assert "old" not in text and text.startswith("intro\n") and text.endswith("rest\n")
+    median = metrics["hierarchical"]["solve_time_ms"]["median"]
+    assert f"{median:.2f} /" in text  # the number comes from the run
+    assert (figures / "overview_n_task.png").exists()
+    assert (figures / "metrics_scenario.json").read_text() == (run / "metrics.json").read_text()
+    assert mod.main([str(run), *args, "--check"]) == 0
+    readme.write_text(text.replace(f"{median:.2f} /", "9.99 /"))
+    assert mod.main([str(run), *args, "--check"]) == 1

@@ -37,6 +37,7 @@ are in ``docs/controller.md``.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from aiauv_gym.errors import ConfigurationError, ParameterError
 
@@ -87,16 +88,32 @@ def condition_objective(
         return H
     if mode == "jacobi":
         return H + np.diag(kappa * np.diag(H))
+    if mode == "floor":
+        return _floor_kernel(np.ascontiguousarray(H, dtype=np.float64), float(kappa))
     w, v = np.linalg.eigh(H)
     top = max(float(w[-1]), 0.0)
     if mode == "ridge":
         return H + (kappa * top) * np.eye(H.shape[0])
-    if mode == "floor":
-        lift = np.maximum(kappa * top - w, 0.0)
-        return H + (v * lift) @ v.T
     if mode == "internal_force":
         if B is None:
             raise ConfigurationError("conditioning 'internal_force' needs the actuator matrix B")
         n = internal_force_basis(B)
         return H + top * (n @ n.T)
     raise ConfigurationError(f"conditioning must be one of {CONDITIONINGS}, got {mode!r}")
+
+
+@njit(cache=True, nogil=True)
+def _floor_kernel(H, kappa):  # pragma: no cover - compiled
+    """``H`` with every eigenvalue below ``kappa * lambda_max`` raised to it (one eigh)."""
+    w, v = np.linalg.eigh(H)
+    floor = kappa * max(w[-1], 0.0)
+    out = H.copy()
+    m = H.shape[0]
+    for k in range(m):
+        if w[k] < floor:
+            lift = floor - w[k]
+            for i in range(m):
+                vi = v[i, k] * lift
+                for j in range(m):
+                    out[i, j] += vi * v[j, k]
+    return out

@@ -228,11 +228,25 @@ class CLFECBFController:
                 (the actuator matrix B).
         """
         n = len(self.levels)
-        conditioned = self.objective(ios, ctx)
         if self.conditioning == "none" or self.condition_levels == "all" or n == 1:
-            return [conditioned] * n
-        plain = self.objective(ios, ctx, conditioned=False)
-        return [plain] * (n - 1) + [conditioned]
+            return [self.objective(ios, ctx)] * n
+        AtA, c = self._task_quadratic(ios)
+        B = None if ctx is None else ctx.terms.B
+        H = condition_objective(AtA, self.conditioning, self.conditioning_kappa, B)
+        return [self._objective(AtA.copy(), c)] * (n - 1) + [self._objective(H, c)]
+
+    @staticmethod
+    def _task_quadratic(ios: list) -> tuple[np.ndarray, np.ndarray]:
+        """``(A^T A, 2 A^T b)`` of the stacked tasks."""
+        A = np.vstack([io.A for io in ios])
+        b = np.concatenate([io.b for io in ios])
+        return A.T @ A, 2.0 * (A.T @ b)
+
+    def _objective(self, H: np.ndarray, c: np.ndarray) -> Objective:
+        """Add the regularization and the rate penalty to ``(H, c)`` (H is modified)."""
+        lam = self.rate_penalty
+        H.flat[:: H.shape[0] + 1] += self.regularization + lam  # the diagonal, in place
+        return Objective(H, c - 2.0 * lam * self.u_prev if lam else c)
 
     def objective(
         self, ios: list, ctx: ControlContext | None = None, conditioned: bool = True
@@ -249,15 +263,11 @@ class CLFECBFController:
             conditioned: Apply the controller's ``conditioning`` (False: only the
                 absolute regularization and the rate penalty).
         """
-        A = np.vstack([io.A for io in ios])
-        b = np.concatenate([io.b for io in ios])
-        H = A.T @ A
+        H, c = self._task_quadratic(ios)
         if conditioned and self.conditioning != "none":
             B = None if ctx is None else ctx.terms.B
             H = condition_objective(H, self.conditioning, self.conditioning_kappa, B)
-        lam = self.rate_penalty
-        H[np.diag_indices_from(H)] += self.regularization + lam
-        return Objective(H, 2.0 * (A.T @ b) - 2.0 * lam * self.u_prev)
+        return self._objective(H, c)
 
     def compute(self, x: np.ndarray, t: float = 0.0) -> ControlStep:
         """One control step at state x and time t [s]; updates the rate-bound anchor."""
