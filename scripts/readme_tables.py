@@ -136,7 +136,10 @@ def summary_table(metrics: dict) -> str:
             "wall time of the 400-s run [s] (real-time factor)",
             lambda m: f"{m['wall_time_s']:.1f} ({m['realtime_factor']:.0f}x)",
         ),
-        ("warm-up step (numba compile or cache load) [s]", lambda m: f"{m['compile_time_s']:.1f}"),
+        (
+            "set-up and warm-up step before the loop (numba compile or cache load) [s]",
+            lambda m: f"{m['compile_time_s']:.1f}",
+        ),
         ("headline claims held (see below)", _claims),
     ]
     head = "| metric | " + " | ".join(dict(CONTROLLERS)[k] for k in keys) + " |"

@@ -123,7 +123,7 @@ def _summary(metrics: dict, out: Path) -> None:
             f"[{name}] min barrier {min(m['min_barrier'].values()):+.4f}, "
             f"solve median {m['solve_time_ms']['median']:.2f} ms, "
             f"wall {m['wall_time_s']:.1f} s ({m['realtime_factor']:.0f}x real time, "
-            f"+ {m['compile_time_s']:.1f} s warm-up/compile), fallbacks {m['fallbacks']}"
+            f"+ {m['compile_time_s']:.1f} s set-up/compile), fallbacks {m['fallbacks']}"
         )
         for key, label in (
             ("ee_tracking_error_end_of_segment", "tracking error vs p_d(t)"),

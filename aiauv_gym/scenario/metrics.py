@@ -44,8 +44,9 @@ key                                               meaning
                                                   all levels [ms]
 ``fallbacks``                                     rung -> number of steps that used it
 ``wall_time_s``                                   wall time of the control loop [s]
-``compile_time_s``                                wall time of the warm-up step (numba
-                                                  compilation on a fresh checkout) [s]
+``compile_time_s``                                wall time of the set-up and a warm-up
+                                                  step before the loop (numba compilation
+                                                  on a fresh checkout) [s]
 ``realtime_factor``                               simulated time / ``wall_time_s``
 ``duration_s``, ``n_steps``, ``n_joints``         length of the run, vehicle size
 ``claims``                                        the headline claims, see :func:`claims`

@@ -51,9 +51,9 @@ class ScenarioLog:
         internal_force: Size of the input's component in the null space of the
             actuator matrix B(theta), ``||N^T u||`` [N, N m]. Shape (N,).
         wall_time_s: Wall time of the control loop [s], the warm-up step excluded.
-        compile_time_s: Wall time of the warm-up step (one controller and one model
-            step before the loop: on a fresh checkout it compiles the numba kernels,
-            afterwards it loads them from the cache) [s].
+        compile_time_s: Wall time of the set-up before the loop, a thrown-away warm-up
+            step (one controller and one model step) included: on a fresh checkout
+            it compiles the numba kernels, afterwards it loads them from the cache [s].
     """
 
     controller: str
@@ -123,14 +123,12 @@ def internal_force(B: np.ndarray, u: np.ndarray) -> float:
     return float(np.linalg.norm(u - B.T @ w))
 
 
-def _warm_up(ctrl: CLFECBFController, model: AIAUV, x: np.ndarray, dt: float) -> float:
-    """One controller and one model step, thrown away; returns their wall time [s]."""
-    start = time.perf_counter()
+def _warm_up(ctrl: CLFECBFController, model: AIAUV, x: np.ndarray, dt: float) -> None:
+    """One controller and one model step, thrown away (compiles or loads the kernels)."""
     step = ctrl.compute(x, 0.0)
     model.step(x, step.u, dt)
     internal_force(step.context.terms.B, step.u)
     ctrl.reset()
-    return time.perf_counter() - start
 
 
 def run_scenario(cfg: ScenarioConfig, controller: str, progress: bool = True) -> ScenarioLog:
@@ -140,6 +138,7 @@ def run_scenario(cfg: ScenarioConfig, controller: str, progress: bool = True) ->
         ConfigurationError: If the initial state violates a barrier (checked before
             the run starts).
     """
+    setup_start = time.perf_counter()
     model = AIAUV(integrator=cfg.integrator, max_substep=cfg.max_substep)
     ctrl = make_controller(controller, model, cfg)
     x = cfg.initial_vector(model)
@@ -157,8 +156,9 @@ def run_scenario(cfg: ScenarioConfig, controller: str, progress: bool = True) ->
     }
     rows["null"] = []
     _set_targets(ctrl, target)
-    compile_time = _warm_up(ctrl, model, x, dt)
+    _warm_up(ctrl, model, x, dt)
     start = time.perf_counter()
+    compile_time = start - setup_start
     for k in tqdm(
         range(n), desc=f"{controller:>12}", disable=not progress, unit="step", mininterval=0.5
     ):
