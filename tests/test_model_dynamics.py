@@ -268,7 +268,7 @@ def test_actuation_index_vanishes_when_straight(default_model):
     b0 = default_model.actuator_matrix(np.zeros(8))
     assert abs(np.linalg.det(b0 @ b0.T)) < 1e-12
     b1 = default_model.actuator_matrix(np.array([np.pi / 6, 0.0] * 4))
-    assert np.linalg.det(b1 @ b1.T) == pytest.approx(0.2095, abs=1e-3)  # VEHICLE.md
+    assert np.linalg.det(b1 @ b1.T) == pytest.approx(0.2095, abs=1e-3)  # docs/vehicle.md
 
 
 def test_actuator_matrix_columns(model, rng, random_state):
