@@ -143,6 +143,9 @@ def test_plant_with_other_geometry_is_refused():
         {"cost_type": "squared"},
         {"observation_noise": -0.1},
         {"observation_noise": {"no_such_block": 0.1}},
+        {"observation_noise": {"gravity_direction": 0.1}},  # an observation block
+        {"observation_noise": ObservationNoise(observation_std={"base_position": 0.1})},
+        {"observation_noise": ObservationNoise(observation_std=-0.1)},
         {"observation_noise": np.ones(5)},
         {"observation_noise": ObservationNoise(delay=-1)},
         {"randomization": "no_such_config"},
@@ -157,24 +160,89 @@ def test_bad_kwargs_raise_configuration_errors(kwargs):
 
 
 # ----------------------------------------------------------------- noise
-def test_observation_noise_statistics_and_estimated_state():
+def _blocks(env):
+    """Slices of the observation blocks by name."""
+    out, start = {}, 0
+    for name, n in env.unwrapped.observation_structure.items():
+        out[name] = slice(start, start + n)
+        start += n
+    return out
+
+
+def _noisy_rollout(env, steps, seed=0):
+    """Zero-input rollout: observations, true states and estimated states per step."""
+    base = env.unwrapped
+    obs, _ = env.reset(seed=seed)
+    out, states, est = [obs], [base.state], [base.estimated_state]
+    for _ in range(steps):
+        obs, *_ = env.step(np.zeros(15, np.float32))
+        out.append(obs)
+        states.append(base.state)
+        est.append(base.estimated_state)
+    return np.array(out, np.float64), np.array(states), np.array(est)
+
+
+def test_sensor_noise_statistics_on_the_state_and_estimated_state():
     std, bias = 0.01, 0.003
     clean = make_env(REACH, max_episode_steps=2000)
     noisy = make_env(REACH, observation_noise={"std": std, "bias": bias}, max_episode_steps=2000)
-    zero = [np.zeros(15, np.float32)] * 400
-    o_clean, s_clean, _ = _rollout(clean, actions=zero, steps=400)
-    o_noisy, s_noisy, _ = _rollout(noisy, actions=zero, steps=400)
+    _, s_clean, e_clean = _noisy_rollout(clean, 400)
+    o_noisy, s_noisy, est = _noisy_rollout(noisy, 400)
     assert np.array_equal(s_clean, s_noisy)  # the noise never reaches the plant
-    err = (o_noisy.astype(np.float64) - o_clean)[:, 29:56]  # entries far from their bounds
+    assert np.array_equal(e_clean, s_clean)  # no noise: the estimate is the state
+    err = np.delete(est - s_noisy, np.s_[3:7], axis=1)  # every entry but the quaternion
     assert np.mean(err) == pytest.approx(bias, abs=3e-4)
     assert np.std(err) == pytest.approx(std, rel=0.05)
+    np.testing.assert_allclose(np.linalg.norm(est[:, 3:7], axis=1), 1.0, rtol=1e-12)
+    b = _blocks(noisy)
+    # the state blocks of the observation are the estimate's
+    np.testing.assert_allclose(o_noisy[:, b["joint_angles"]], est[:, 7:15], atol=1e-6)
+    np.testing.assert_allclose(o_noisy[:, 11:25], est[:, 15:], atol=1e-6)
     base = noisy.unwrapped
-    est = base.estimated_state
-    assert np.linalg.norm(est[3:7]) == pytest.approx(1.0)
-    np.testing.assert_allclose(est[7:], o_noisy[-1, 7:29], atol=1e-6)
-    assert not np.array_equal(est, base.state)
     assert np.array_equal(base.feedback_state, base.state)  # feedback="true"
     assert base.feedback_context is base.context
+
+
+def test_observation_is_computed_at_the_estimated_state():
+    """EE errors, obstacle position, base error and barrier values follow the estimate."""
+    from aiauv_gym.control.context import build_context
+
+    env = make_env(REACH, observation_noise={"std": 0.02, "bias": 0.01})
+    clean = make_env(REACH)
+    base, b = env.unwrapped, _blocks(env)
+    obs, _ = env.reset(seed=1)
+    clean.reset(seed=1)
+    start = base.state[:3]
+    for k in range(4):
+        if k:
+            a = np.full(15, 0.1, np.float32)
+            obs, *_ = env.step(a)
+            clean_obs, *_ = clean.step(a)
+            assert not np.allclose(obs[b["ee_position_error"]], clean_obs[b["ee_position_error"]])
+        x_hat = base.estimated_state
+        n_c = base.model.n_config
+        r_b = base.model.link_poses(x_hat[:n_c])[0][:3, :3]
+        ee = base.model.end_effector_pose(x_hat[:n_c])
+        np.testing.assert_allclose(obs[b["gravity_direction"]], -r_b[2], atol=1e-6)
+        np.testing.assert_allclose(
+            obs[b["ee_position_error"]], r_b.T @ (ee[:3, 3] - base.target.position), atol=1e-6
+        )
+        np.testing.assert_allclose(
+            obs[b["obstacle_relative_position"]],
+            r_b.T @ (base.obstacles[0][0] - ee[:3, 3]),
+            atol=1e-6,
+        )
+        np.testing.assert_allclose(
+            obs[b["base_position_error"]], r_b.T @ (x_hat[:3] - start), atol=1e-6
+        )
+        ctx = build_context(base.model, x_hat)
+        h = np.concatenate([barrier.values(ctx) for barrier in base.barriers])
+        np.testing.assert_allclose(
+            obs[b["barrier_values"]], np.tanh(h / base._barrier_scale), atol=1e-6
+        )
+        np.testing.assert_allclose(
+            obs[b["previous_input"]], base.last_input / base.input_limit, atol=1e-7
+        )
 
 
 def test_estimated_feedback_gives_the_noisy_state_and_its_context():
@@ -183,30 +251,65 @@ def test_estimated_feedback_gives_the_noisy_state_and_its_context():
     base = env.unwrapped
     fb = base.feedback_state
     assert np.array_equal(fb, base.estimated_state)
-    np.testing.assert_allclose(fb[7:], obs[7:29], atol=1e-6)
+    np.testing.assert_allclose(obs[_blocks(env)["joint_angles"]], fb[7:15], atol=1e-6)
     assert np.array_equal(base.feedback_context.x, fb)
     assert not np.array_equal(base.feedback_context.x, base.context.x)
+    env.step(np.zeros(15, np.float32))
+    assert np.array_equal(base.feedback_context.x, base.feedback_state)  # follows the step
 
 
-def test_noise_by_block_leaves_the_other_entries_exact():
+def test_noise_by_state_block_moves_only_the_entries_that_depend_on_it():
     clean = make_env(REACH)
     noisy = make_env(REACH, observation_noise={"joint_angles": 0.01})
     o_clean, _, _ = _rollout(clean, steps=5)
-    o_noisy, _, _ = _rollout(noisy, steps=5)
-    sl = slice(7, 15)
-    assert np.all(o_noisy[:, sl] != o_clean[:, sl])
-    mask = np.ones(71, bool)
-    mask[sl] = False
-    assert np.array_equal(o_noisy[:, mask], o_clean[:, mask])
+    o_noisy, s_noisy, _ = _rollout(noisy, steps=5)
+    b = _blocks(noisy)
+    for name in ("joint_angles", "ee_position_error", "obstacle_relative_position"):
+        assert np.all(o_noisy[:, b[name]] != o_clean[:, b[name]]), name
+    exact = (
+        "gravity_direction",
+        "base_linear_velocity",
+        "base_angular_velocity",
+        "joint_velocities",
+        "base_position_error",
+        "previous_input",
+    )
+    for name in exact:  # independent of the joint angles
+        assert np.array_equal(o_noisy[:, b[name]], o_clean[:, b[name]]), name
+    est = noisy.unwrapped.estimated_state
+    assert np.array_equal(np.delete(est, np.s_[7:15]), np.delete(s_noisy[-1], np.s_[7:15]))
 
 
-def test_observation_delay():
+def test_observation_delay_delays_the_sensed_state_not_the_previous_input():
     clean = make_env(REACH)
     late = make_env(REACH, observation_noise=ObservationNoise(delay=2))
-    o_clean, _, _ = _rollout(clean, steps=8)
+    o_clean, s_clean, _ = _rollout(clean, steps=8)
     o_late, _, _ = _rollout(late, steps=8)
-    assert np.array_equal(o_late[2:], o_clean[:-2])
-    assert np.array_equal(o_late[1], o_clean[0])  # the reset observation stands in
+    u = _blocks(late)["previous_input"]
+    sensed = np.ones(o_late.shape[1], bool)
+    sensed[u] = False
+    assert np.array_equal(o_late[2:, sensed], o_clean[:-2, sensed])
+    assert np.array_equal(o_late[1, sensed], o_clean[0, sensed])  # the reset state stands in
+    assert np.array_equal(o_late[:, u], o_clean[:, u])  # the input is known now
+    assert not np.array_equal(o_late[2:, u], o_clean[:-2, u])
+    assert np.array_equal(late.unwrapped.estimated_state, s_clean[-3])
+
+
+def test_extra_noise_on_an_observation_block_alone():
+    std = 0.05
+    clean = make_env(REACH, max_episode_steps=500)
+    noisy = make_env(
+        REACH,
+        observation_noise=ObservationNoise(observation_std={"obstacle_relative_position": std}),
+        max_episode_steps=500,
+    )
+    o_clean, s_clean, _ = _noisy_rollout(clean, 200)
+    o_noisy, s_noisy, est = _noisy_rollout(noisy, 200)
+    assert np.array_equal(est, s_noisy)  # the state itself is sensed exactly
+    sl = _blocks(noisy)["obstacle_relative_position"]
+    err = o_noisy[:, sl] - o_clean[:, sl]
+    assert np.std(err) == pytest.approx(std, rel=0.1)
+    assert np.array_equal(np.delete(o_noisy, sl, axis=1), np.delete(o_clean, sl, axis=1))
 
 
 def test_noisy_env_is_seeded_bit_for_bit():
@@ -285,7 +388,8 @@ def test_named_configs_are_valid_and_their_noise_scales_the_base_noise():
             env.reset(seed=0)
     env = make_env(REACH, randomization="noise:eval").unwrapped
     env.reset(seed=1)
-    std0, _ = DEFAULT_SENSOR_NOISE.arrays(env.observation_structure)
+    std0, _ = DEFAULT_SENSOR_NOISE.arrays(env.ocean.state_structure)
+    assert std0.shape == (env.model.n_state,)
     np.testing.assert_allclose(env.ocean._std, env.ocean.episode["noise_scale"] * std0)
     assert 1.0 <= env.ocean.episode["noise_scale"] <= 2.0
 

@@ -88,7 +88,8 @@ def test_safety_gymnasium_step_tuple():
     out = env.step(env.action_space.sample())
     assert len(out) == 6
     obs, reward, cost, terminated, truncated, info = out
-    assert obs.shape == (71,) and isinstance(cost, float) and cost == info["cost"]
+    assert obs.shape == env.observation_space.shape
+    assert isinstance(cost, float) and cost == info["cost"]
     assert isinstance(reward, float) and not terminated
 
 

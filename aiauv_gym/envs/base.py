@@ -629,7 +629,9 @@ class AIAUVBaseEnv(gym.Env):
 
         Args:
             ctx: Context at the state (true or estimated).
-            h, pos_err, att_err: :meth:`_measures` at ``ctx``.
+            h: Barrier values at ``ctx`` (:meth:`_measures`).
+            pos_err: End-effector position error p_e - p_d at ``ctx`` [m]. Shape (3,).
+            att_err: End-effector attitude error at ``ctx``. Shape (3,).
         """
         x, n_c = ctx.x, self.model.n_config
         r_t = ctx.base_rotation.T  # world -> base frame

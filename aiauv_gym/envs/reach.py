@@ -73,6 +73,10 @@ class AIAUVReachEnv(AIAUVBaseEnv):
     frame (the start yaw is uniform in +-pi, so world-frame errors would hide the
     task's symmetry); no world position is observed. Observations are clipped to the
     bound: 1 where not said, ``max_joint_angle``, ``max_speed``, ``max_distance + 10``.
+    With ``observation_noise`` (:class:`~aiauv_gym.envs.ocean.ObservationNoise`) every
+    entry is computed at the estimated state ``estimated_state`` (the delayed state
+    plus sensor bias and noise) instead of the true state; the previous input stays
+    exact.
 
     =======  ===========================  ============================================  =====
     Index    Name                         Observation                                   Unit
