@@ -195,13 +195,13 @@ class TaskAction(ActionInterface):
         self._tasks = tasks
         self._nominal = hierarchical_controller(env.model, tasks._replace(barriers=[]), **kwargs)
         self._ctrl = hierarchical_controller(env.model, tasks, **kwargs) if self.barriers else None
-        tasks.base_position.set_reference(env.state[:3])
+        tasks.base_position.set_reference(env.feedback_state[:3])
         self._key = None
         self._last = {}
 
     def setpoint(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Position [m] and attitude quaternion set-points for a clipped action."""
-        ctx = self.env.context
+        ctx = self.env.feedback_context  # the true state, or the estimate (feedback=)
         r_b = ctx.base_rotation
         p_sp = ctx.ee_position + r_b @ (self.position_step * a[:3])
         dq = rotation_vector_quaternion(r_b @ (self.attitude_step * a[3:]))
@@ -224,7 +224,7 @@ class TaskAction(ActionInterface):
         p_sp, q_sp = self.setpoint(a)
         self._tasks.ee_position.set_reference(p_sp)
         self._tasks.ee_attitude.set_reference(q_sp)
-        x, u_prev = env.state, env.last_input
+        x, u_prev = env.feedback_state, env.last_input
         self._nominal.u_prev = u_prev
         nominal = self._nominal.compute(x, env.time)
         step = nominal
