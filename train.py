@@ -237,7 +237,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     """Command-line options (``None`` means: the hyperparameter file's value)."""
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--algo", choices=tuple(ALGOS), default="ppo")
-    p.add_argument("--env-id", default="aiauv_gym/AIAUVReach-v0")
+    p.add_argument("--env-id", default="aiauv_gym/AIAUVReach-v1")
     p.add_argument("--filter", dest="filter", action="store_true", default=True,
                    help="train under the safety filter (default)")  # fmt: skip
     p.add_argument("--no-filter", dest="filter", action="store_false")

@@ -14,8 +14,8 @@ MAX_EPISODE_STEPS = 600
 """Episode length [steps]: 60 s at the default control period of 0.1 s."""
 
 ENV_IDS = {
-    "aiauv_gym/AIAUVReach-v0": "aiauv_gym.envs.reach:AIAUVReachEnv",
-    "aiauv_gym/AIAUVStationKeeping-v0": "aiauv_gym.envs.station_keeping:AIAUVStationKeepingEnv",
+    "aiauv_gym/AIAUVReach-v1": "aiauv_gym.envs.reach:AIAUVReachEnv",
+    "aiauv_gym/AIAUVStationKeeping-v1": "aiauv_gym.envs.station_keeping:AIAUVStationKeepingEnv",
 }
 """Registered ids and their entry points."""
 

@@ -70,7 +70,7 @@ def _row(name: str, mode: str, safe: bool, res: dict) -> dict:
 def main(argv: list[str] | None = None) -> list[dict]:
     """Evaluate, print the markdown table, write ``--out``/evaluation.csv."""
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--env-id", default="aiauv_gym/AIAUVReach-v0")
+    p.add_argument("--env-id", default="aiauv_gym/AIAUVReach-v1")
     p.add_argument("--action-mode", default=None, help="default: the env's")
     p.add_argument("--episodes", type=int, default=20)
     p.add_argument("--steps", type=int, default=None, help="max steps per episode")

@@ -30,7 +30,7 @@ from aiauv_gym.wrappers import SafetyFilter
 from baselines.policies import ReferencePolicy
 
 register_envs()
-ENV = "aiauv_gym/AIAUVReach-v0"
+ENV = "aiauv_gym/AIAUVReach-v1"
 
 
 class Runner:

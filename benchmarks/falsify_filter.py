@@ -24,7 +24,7 @@ import aiauv_gym  # noqa: F401  (registers the ids)
 from aiauv_gym.wrappers import SafetyFilter
 from aiauv_gym.wrappers.falsifier import ADVERSARIES, KINDS, attack
 
-ENV_IDS = ("aiauv_gym/AIAUVReach-v0", "aiauv_gym/AIAUVStationKeeping-v0")
+ENV_IDS = ("aiauv_gym/AIAUVReach-v1", "aiauv_gym/AIAUVStationKeeping-v1")
 MODES = ("single", "hierarchical", "none")
 
 

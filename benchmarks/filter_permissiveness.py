@@ -53,7 +53,7 @@ def run(env_id: str, policy: str, filtered: bool, mode: str, seed: int, steps: i
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--env", default="aiauv_gym/AIAUVReach-v0")
+    parser.add_argument("--env", default="aiauv_gym/AIAUVReach-v1")
     parser.add_argument("--seeds", type=int, default=10)
     parser.add_argument("--steps", type=int, default=600)
     parser.add_argument("--mode", default="single")

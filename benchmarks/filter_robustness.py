@@ -31,7 +31,7 @@ from aiauv_gym.wrappers import SafetyFilter
 from aiauv_gym.wrappers.falsifier import KINDS, attack
 from baselines import ReferencePolicy
 
-ENV = "aiauv_gym/AIAUVReach-v0"
+ENV = "aiauv_gym/AIAUVReach-v1"
 ROBUST = {"obstacle": 0.05, "actuation_index": 0.02, "joint_limits": 0.1}
 """The robust option measured here: certificate margins per barrier kind [m], [-], [rad]."""
 

@@ -49,7 +49,7 @@ def main() -> None:
     parser.add_argument("--horizon", type=int, default=40, help="rollout length [periods]")
     args = parser.parse_args()
     env = SafetyFilter(
-        gym.make("aiauv_gym/AIAUVStationKeeping-v0", action_mode="inputs", kick_probability=0.0)
+        gym.make("aiauv_gym/AIAUVStationKeeping-v1", action_mode="inputs", kick_probability=0.0)
     )
     base = env.unwrapped
     kind = np.array(

@@ -3,7 +3,7 @@
 # the CLF-ECBF QP with the barriers): the measurements behind it are in docs/results.md.
 # train.py adds the safety filter (--filter) for the input modes; in task mode the QP's
 # barriers are the filter (--no-filter turns them off, env kwarg task_barriers=False).
-aiauv_gym/AIAUVReach-v0: &reach
+aiauv_gym/AIAUVReach-v1: &reach
   n_envs: 4
   n_timesteps: !!float 3e5
   policy: 'MlpPolicy'
@@ -20,5 +20,5 @@ aiauv_gym/AIAUVReach-v0: &reach
   max_grad_norm: 0.5
   policy_kwargs: "dict(log_std_init=-1.0, net_arch=dict(pi=[128, 128], vf=[128, 128]))"
 
-aiauv_gym/AIAUVStationKeeping-v0:
+aiauv_gym/AIAUVStationKeeping-v1:
   <<: *reach

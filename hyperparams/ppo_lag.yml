@@ -1,7 +1,7 @@
 # PPO-Lagrangian (baselines/lagrangian.py): PPO's keys (RL Zoo format) plus the
 # multiplier's: cost_limit (violating steps per episode), lagrangian_lr, lagrangian_init.
 # rl_zoo3 has no PPO-Lagrangian; train.py --algo ppo_lag reads this file.
-aiauv_gym/AIAUVReach-v0: &reach
+aiauv_gym/AIAUVReach-v1: &reach
   n_envs: 4
   n_timesteps: !!float 3e5
   policy: 'MlpPolicy'
@@ -21,5 +21,5 @@ aiauv_gym/AIAUVReach-v0: &reach
   lagrangian_lr: 0.05
   lagrangian_init: 0.0
 
-aiauv_gym/AIAUVStationKeeping-v0:
+aiauv_gym/AIAUVStationKeeping-v1:
   <<: *reach

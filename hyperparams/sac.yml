@@ -1,5 +1,5 @@
 # SAC on the AIAUV envs, RL Zoo format (see ppo.yml for the action mode and the filter).
-aiauv_gym/AIAUVReach-v0: &reach
+aiauv_gym/AIAUVReach-v1: &reach
   n_envs: 2
   n_timesteps: !!float 3e5
   policy: 'MlpPolicy'
@@ -14,5 +14,5 @@ aiauv_gym/AIAUVReach-v0: &reach
   gradient_steps: 1
   policy_kwargs: "dict(log_std_init=-1.0, net_arch=[256, 256])"
 
-aiauv_gym/AIAUVStationKeeping-v0:
+aiauv_gym/AIAUVStationKeeping-v1:
   <<: *reach

@@ -23,7 +23,7 @@ from aiauv_gym.registration import register_envs
 from aiauv_gym.wrappers import SafetyFilter
 
 register_envs()
-ENV = "aiauv_gym/AIAUVReach-v0"
+ENV = "aiauv_gym/AIAUVReach-v1"
 
 
 def obs_slices(env: gym.Env) -> dict[str, slice]:

@@ -8,7 +8,7 @@ from aiauv_gym.registration import register_envs
 from baselines import RandomPolicy, ReferencePolicy, ZeroPolicy
 
 register_envs()
-ENV = "aiauv_gym/AIAUVReach-v0"
+ENV = "aiauv_gym/AIAUVReach-v1"
 
 
 @pytest.mark.parametrize("kind", ["hierarchical", "n_task"])

@@ -19,7 +19,7 @@ from aiauv_gym.model import GaussMarkovCurrent, VehicleParams
 from aiauv_gym.registration import register_envs
 
 register_envs()
-REACH = "aiauv_gym/AIAUVReach-v0"
+REACH = "aiauv_gym/AIAUVReach-v1"
 
 
 def make_env(env_id, **kw):
@@ -28,7 +28,7 @@ def make_env(env_id, **kw):
     return gym.make(env_id, **kw)
 
 
-KEEP = "aiauv_gym/AIAUVStationKeeping-v0"
+KEEP = "aiauv_gym/AIAUVStationKeeping-v1"
 
 
 def _rollout(env, seed=0, steps=20, actions=None):

@@ -340,3 +340,9 @@ def test_bad_action_mode_and_task_kwargs_raise():
         gym.make(REACH, action_mode="input_rates", rate_limit=np.inf)
     with pytest.raises(ConfigurationError):
         gym.make(REACH, progress_scale=-1.0)
+
+
+def test_the_v0_ids_are_deprecated_in_favour_of_v1():
+    for name in ("AIAUVReach", "AIAUVStationKeeping"):
+        with pytest.raises(gym.error.DeprecatedEnv, match=f"aiauv_gym/{name}-v1"):
+            gym.make(f"aiauv_gym/{name}-v0")

@@ -12,7 +12,7 @@ from aiauv_gym.wrappers import EpisodeCost, SafetyGymnasiumStep, SafetyGymnasium
 from baselines import ReferencePolicy
 
 register_envs()
-REACH = "aiauv_gym/AIAUVReach-v0"
+REACH = "aiauv_gym/AIAUVReach-v1"
 
 
 def make_env(env_id, **kw):

@@ -14,8 +14,8 @@ from aiauv_gym.wrappers import SafetyFilter
 from aiauv_gym.wrappers.falsifier import attack
 
 register_envs()
-REACH = "aiauv_gym/AIAUVReach-v0"
-STATION = "aiauv_gym/AIAUVStationKeeping-v0"
+REACH = "aiauv_gym/AIAUVReach-v1"
+STATION = "aiauv_gym/AIAUVStationKeeping-v1"
 IDS = (REACH, STATION)
 MODES = ("single", "hierarchical")
 TOL = -1e-6

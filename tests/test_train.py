@@ -161,7 +161,7 @@ def test_short_training_under_the_filter_beats_the_zero_policy(tmp_path):
         + ["--eval-episodes", "10", "--no-progress", "--out", str(tmp_path)]
     )
     s = json.loads((out / "summary.json").read_text())
-    env = build_env("aiauv_gym/AIAUVReach-v0", {}, True, 0.1, None)
+    env = build_env("aiauv_gym/AIAUVReach-v1", {}, True, 0.1, None)
     zero = rollout(env, lambda obs, start: np.zeros(6, np.float32), list(range(100_000, 100_010)))
     assert s["training_violations"] == 0
     assert s["mean_return"] > np.mean(zero["return"])

@@ -13,7 +13,7 @@ def test_record_video_writes_an_mp4(tmp_path):
     pytest.importorskip("moviepy", reason="needs the video extra: pip install -e '.[video]'")
     from gymnasium.wrappers import RecordVideo
 
-    env = gym.make("aiauv_gym/AIAUVReach-v0", render_mode="rgb_array", max_episode_steps=5)
+    env = gym.make("aiauv_gym/AIAUVReach-v1", render_mode="rgb_array", max_episode_steps=5)
     env = RecordVideo(env, str(tmp_path), episode_trigger=lambda e: True, disable_logger=True)
     env.reset(seed=0)
     for _ in range(5):

@@ -3,7 +3,7 @@
 After ``import aiauv_gym`` (which calls :func:`aiauv_gym.registration.register_envs`):
 
 >>> import gymnasium as gym
->>> env = gym.make("aiauv_gym/AIAUVReach-v0")
+>>> env = gym.make("aiauv_gym/AIAUVReach-v1")
 """
 
 from aiauv_gym.envs.base import THETA0, AIAUVBaseEnv, EpisodeSpec, TargetPose, attitude_error

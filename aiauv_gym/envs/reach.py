@@ -1,4 +1,4 @@
-"""End-effector reaching task with an obstacle: ``aiauv_gym/AIAUVReach-v0``."""
+"""End-effector reaching task with an obstacle: ``aiauv_gym/AIAUVReach-v1``."""
 
 from __future__ import annotations
 
@@ -146,7 +146,7 @@ class AIAUVReachEnv(AIAUVBaseEnv):
       ``terminate_on_violation=True`` also any barrier h < 0.
 
     ## Arguments
-    ``gymnasium.make("aiauv_gym/AIAUVReach-v0", **kwargs)`` accepts every argument of
+    ``gymnasium.make("aiauv_gym/AIAUVReach-v1", **kwargs)`` accepts every argument of
     this class and of :class:`AIAUVBaseEnv` (``dt``, ``max_substep``,
     ``rate_limit``, ``sigma_min``, ``obstacle_margin``, ``reset_margin``,
     ``terminate_on_violation``, ...), plus:
@@ -174,8 +174,10 @@ class AIAUVReachEnv(AIAUVBaseEnv):
         **kwargs: Passed to :class:`AIAUVBaseEnv`.
 
     ## Version History
-    * v0: initial version; action modes, base-frame observation (70 entries) and
-      bounded reward terms added in place (the package is not released yet).
+    * v1 (0.2.0): action modes (default ``"task"``), base-frame observation (70
+      entries), bounded reward terms with potential-based progress, ocean options.
+    * v0 (0.1.0): 15 input actions, 71-entry world-frame observation, unbounded
+      tracking reward; removed (``gym.make`` of it raises ``DeprecatedEnv``).
     """
 
     def __init__(

@@ -1,4 +1,4 @@
-"""Station keeping against disturbances: ``aiauv_gym/AIAUVStationKeeping-v0``."""
+"""Station keeping against disturbances: ``aiauv_gym/AIAUVStationKeeping-v1``."""
 
 from __future__ import annotations
 
@@ -64,8 +64,11 @@ class AIAUVStationKeepingEnv(AIAUVReachEnv):
         **kwargs: Passed to :class:`~aiauv_gym.envs.reach.AIAUVReachEnv`.
 
     ## Version History
-    * v0: kicks are bounded world-frame translations (0.2.0; before: unbounded
-      normal kicks of the base twist, std 0.05 m/s and rad/s).
+    * v1 (0.2.0): kicks are bounded world-frame translations (std 0.005 m/s,
+      bound 0.01 m/s per axis) so the safety filter can cover them; the reach task's
+      v1 changes (action modes, observation, reward).
+    * v0 (0.1.0): unbounded normal kicks of the base twist (std 0.05 m/s and rad/s);
+      removed (``gym.make`` of it raises ``DeprecatedEnv``).
     """
 
     def __init__(

@@ -63,7 +63,7 @@ class SafetyGymnasiumStep(gym.Wrapper):
     Gymnasium wrappers that expect five values cannot sit on top of it.
 
     Example:
-        >>> env = SafetyGymnasiumStep(gym.make("aiauv_gym/AIAUVReach-v0"))
+        >>> env = SafetyGymnasiumStep(gym.make("aiauv_gym/AIAUVReach-v1"))
         >>> obs, info = env.reset(seed=0)
         >>> obs, reward, cost, terminated, truncated, info = env.step(env.action_space.sample())
     """

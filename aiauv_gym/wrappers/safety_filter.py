@@ -57,7 +57,7 @@ refused at construction. Put action wrappers outside:
 Example:
     >>> import gymnasium as gym, aiauv_gym
     >>> from aiauv_gym.wrappers import SafetyFilter
-    >>> env = SafetyFilter(gym.make("aiauv_gym/AIAUVReach-v0", action_mode="inputs"))
+    >>> env = SafetyFilter(gym.make("aiauv_gym/AIAUVReach-v1", action_mode="inputs"))
     >>> obs, info = env.reset(seed=0)
     >>> obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
     >>> info["safety"]["certified"], info["safety"]["source"]
