@@ -142,3 +142,16 @@ def test_bad_inputs_raise_named_errors():
         DenseQP(2, 2).solve(P, q, A, b)
     with pytest.raises(ConfigurationError, match="backend"):
         DenseQP(2, 1, backend="osqp")
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_reset_makes_a_solve_independent_of_earlier_solves(backend):
+    rng = np.random.default_rng(4)
+    problems = [random_problem(rng) for _ in range(6)]
+    used = DenseQP(M + N_CLF, N_CLF + N_BAR, backend)
+    for pr in problems[:-1]:
+        used.solve(*pr)  # builds up a warm start (DAQP's working set)
+    used.reset()
+    after_reset = used.solve(*problems[-1]).z
+    fresh = DenseQP(M + N_CLF, N_CLF + N_BAR, backend).solve(*problems[-1]).z
+    assert np.array_equal(after_reset, fresh)

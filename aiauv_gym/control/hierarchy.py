@@ -500,6 +500,13 @@ class HierarchicalQP:
             for o in objs
         ]
 
+    def reset(self) -> None:
+        """Forget the warm starts of every level's QP (a solve then depends on its data only)."""
+        for qp in self._qps:
+            qp.reset()
+        if self._soft_qp is not None:
+            self._soft_qp.reset()
+
     def _softened_qp(self) -> DenseQP:
         """Return the persistent QP of rung 2 (level 1 with every barrier row soft)."""
         if self._soft_qp is None:

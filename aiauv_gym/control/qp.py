@@ -291,6 +291,10 @@ class _ClarabelBackend:
         self._settings = self._make_settings(settings or {})
         self._solver: clarabel.DefaultSolver | None = None
 
+    def reset(self) -> None:
+        """Forget the solver state: the next solve builds a fresh one."""
+        self._solver = None
+
     @staticmethod
     def _make_settings(overrides: dict) -> clarabel.DefaultSettings:
         """Return settings that allow data updates, with ``overrides`` applied."""
@@ -360,6 +364,11 @@ class _DaqpBackend:
         self._ready = False
         self._lower_rows = np.full(n_ineq, -_DAQP_INF)
 
+    def reset(self) -> None:
+        """Forget the warm start: the next solve sets the model up cold."""
+        self._ready = False
+        self._fallback.reset()
+
     def _run(self, pr: QPProblem) -> tuple[np.ndarray, int, int]:
         """Set up or update the DAQP model with ``pr`` and solve; return (x, flag, iterations)."""
         bu = np.concatenate([np.minimum(pr.ub, _DAQP_INF), pr.b])
@@ -420,6 +429,10 @@ class DenseQP:
         self.n_var, self.n_ineq, self.backend = int(n_var), int(n_ineq), backend
         clar = _ClarabelBackend(self.n_var, self.n_ineq, feas_tol, clarabel_settings)
         self._impl = clar if backend == "clarabel" else _DaqpBackend(n_var, n_ineq, feas_tol, clar)
+
+    def reset(self) -> None:
+        """Forget every warm start, so the next answer does not depend on earlier solves."""
+        self._impl.reset()
 
     def solve(
         self,

@@ -209,6 +209,8 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
         )
         self.last_filter_time_s = 0.0
         self._floor: np.ndarray | None = None
+        self._qp: HierarchicalQP | None = None
+        self._shapes: tuple[LevelShape, ...] = ()
         self._barriers: list[Barrier] = []
         self._barrier_key: object = None
         self._reset_summary()
@@ -377,10 +379,15 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
         ctx = base.feedback_context if hasattr(base, "feedback_context") else base.context
         levels = self._levels(self.filter_barriers(), ctx, u_prev)
         shapes = tuple(LevelShape.of(level) for level in levels)
-        # a fresh QP every time: no warm start survives, so a seed (or a pickle) fixes
-        # the rollout bit for bit
-        qp = HierarchicalQP(self.m, shapes, base.input_limit, base.du_max, backend=self.backend)
-        res = qp.solve(levels, obj, u_prev)
+        if self._qp is None or shapes != self._shapes:
+            self._qp = HierarchicalQP(
+                self.m, shapes, base.input_limit, base.du_max, backend=self.backend
+            )
+            self._shapes = shapes
+        # no warm start survives a solve, so a seed (or a pickle) fixes the rollout
+        # bit for bit
+        self._qp.reset()
+        res = self._qp.solve(levels, obj, u_prev)
         if res.rung > 0:
             return None, res.status
         lo, hi = base.input_box()
@@ -454,6 +461,11 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self._min_h = min(self._min_h, safety["min_barrier"])
         self._corr += safety["relative_correction"]
         self._rollouts += safety["rollouts"]
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_qp"], state["_shapes"] = None, ()  # rebuilt on the next projection (cold)
+        return state
 
     def episode_summary(self) -> dict[str, Any]:
         """Steps, interventions, rung counts, minimum h and violations so far this episode."""
