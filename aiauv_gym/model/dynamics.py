@@ -142,20 +142,28 @@ def _add_jt_wrench(jac_i: np.ndarray, wrench: np.ndarray, out: np.ndarray, k: in
 
 
 @njit(**_JIT)
-def gravity_in_links(rel_rots: np.ndarray, quat: np.ndarray) -> np.ndarray:
-    """Gravity direction gamma_i = R_{n,i}^T gamma_0 in every link frame. Shape (L, 3)."""
+def world_vector_in_links(rel_rots: np.ndarray, quat: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """A world-frame vector in every link frame, R_{n,i}^T R_b^T v. Shape (L, 3)."""
     rb = kin.quat_to_rot(quat)
-    g_base = np.array([-rb[2, 0], -rb[2, 1], -rb[2, 2]])  # R_b^T (0, 0, -1)
+    v_base = np.empty(3)
+    for r in range(3):
+        v_base[r] = rb[0, r] * v[0] + rb[1, r] * v[1] + rb[2, r] * v[2]
     n_links = rel_rots.shape[0]
     out = np.empty((n_links, 3))
     for i in range(n_links):
         for r in range(3):
             out[i, r] = (
-                rel_rots[i, 0, r] * g_base[0]
-                + rel_rots[i, 1, r] * g_base[1]
-                + rel_rots[i, 2, r] * g_base[2]
+                rel_rots[i, 0, r] * v_base[0]
+                + rel_rots[i, 1, r] * v_base[1]
+                + rel_rots[i, 2, r] * v_base[2]
             )
     return out
+
+
+@njit(**_JIT)
+def gravity_in_links(rel_rots: np.ndarray, quat: np.ndarray) -> np.ndarray:
+    """Gravity direction gamma_i = R_{n,i}^T gamma_0 in every link frame. Shape (L, 3)."""
+    return world_vector_in_links(rel_rots, quat, GRAVITY_DIRECTION)
 
 
 @njit(**_JIT)
@@ -202,20 +210,7 @@ def link_bias_wrench(
 @njit(**_JIT)
 def current_in_links(rel_rots: np.ndarray, quat: np.ndarray, current: np.ndarray) -> np.ndarray:
     """Current velocity v_c,i = R_{n,i}^T v_c in every link frame [m/s]. Shape (L, 3)."""
-    rb = kin.quat_to_rot(quat)
-    c_base = np.empty(3)
-    for r in range(3):
-        c_base[r] = rb[0, r] * current[0] + rb[1, r] * current[1] + rb[2, r] * current[2]
-    n_links = rel_rots.shape[0]
-    out = np.empty((n_links, 3))
-    for i in range(n_links):
-        for r in range(3):
-            out[i, r] = (
-                rel_rots[i, 0, r] * c_base[0]
-                + rel_rots[i, 1, r] * c_base[1]
-                + rel_rots[i, 2, r] * c_base[2]
-            )
-    return out
+    return world_vector_in_links(rel_rots, quat, current)
 
 
 @njit(**_JIT)
