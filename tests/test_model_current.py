@@ -34,21 +34,39 @@ def _relative_energy(model: AIAUV, x: np.ndarray, current: np.ndarray) -> float:
 @pytest.mark.parametrize("name", list(MAKERS))
 @pytest.mark.parametrize("variant", ["full", "no_restoring"])
 def test_zero_current_reproduces_the_current_free_model_bit_for_bit(name, variant):
-    """Golden data written by the model before currents existed (tests/data/make_golden_*)."""
+    """Golden data written by the model before currents existed (tests/data/make_golden_*).
+
+    The bias is still the golden one bit for bit. Since the dynamics solve
+    M zeta_dot = B u - bias by a Cholesky factorisation of M instead of LAPACK's LU
+    (issue 8, speed), x_dot and the trajectory differ from the golden data at
+    round-off only: x_dot to rtol 1e-12 (atol 1e-14), each step of the trajectory
+    from its golden start to rtol 1e-11 (atol 1e-12). The zero current still
+    reproduces the current-free model bit for bit (whole trajectories).
+    """
     golden = np.load(GOLDEN)
     key = f"{name}_{variant}"
     params = MAKERS[name](**({"restoring": False} if variant == "no_restoring" else {}))
+    runs = []
     for model in (
         AIAUV(params, max_substep=0.025),
         AIAUV(params, max_substep=0.025, current=np.zeros(3)),
     ):
         x0, us = golden[key + "_x0"], golden[key + "_u"]
-        assert np.array_equal(model.dynamics(x0, us[0]), golden[key + "_xdot"])
+        xdot = model.dynamics(x0, us[0])
+        np.testing.assert_allclose(xdot, golden[key + "_xdot"], rtol=1e-12, atol=1e-14)
         assert np.array_equal(model.terms(x0).bias, golden[key + "_bias"])
+        traj = golden[key + "_traj"]
+        # one step at a time from the golden states: over the whole trajectory the
+        # round-off differences grow (up to 1e-6 after 40 steps of large random inputs);
+        # one 0.1-s step is 16 solves with M (condition number ~4e3), hence 1e-11
+        steps = np.array([model.step(x, u, 0.1) for x, u in zip(traj[:-1], us, strict=True)])
+        np.testing.assert_allclose(steps, traj[1:], rtol=1e-11, atol=1e-12)
         xs = [x0]
         for u in us:
             xs.append(model.step(xs[-1], u, 0.1))
-        assert np.array_equal(np.array(xs), golden[key + "_traj"])
+        runs.append((xdot, np.array(xs)))
+    assert np.array_equal(runs[0][0], runs[1][0])
+    assert np.array_equal(runs[0][1], runs[1][1])
 
 
 def test_set_current_back_to_zero_is_still_water_again(default_model, rng, random_state):

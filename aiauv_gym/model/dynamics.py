@@ -108,9 +108,17 @@ def pack_params(params: VehicleParams) -> tuple:
 @njit(**_JIT)
 def mass_matrix(jac: np.ndarray, mi: np.ndarray) -> np.ndarray:
     """M = sum_i J_i^T M_i J_i (4.56), skipping the zero columns of each J_i."""
+    nd = jac.shape[2]
+    m = np.empty((nd, nd))
+    mass_matrix_into(jac, mi, np.empty((6, nd)), m)
+    return m
+
+
+@njit(**_JIT)
+def mass_matrix_into(jac: np.ndarray, mi: np.ndarray, tmp: np.ndarray, m: np.ndarray) -> None:
+    """:func:`mass_matrix` written into ``m`` (nd, nd), with ``tmp`` (6, nd) as scratch."""
     n_links, _, nd = jac.shape
-    m = np.zeros((nd, nd))
-    tmp = np.empty((6, nd))
+    m[:, :] = 0.0
     for i in range(n_links):
         k = min(6 + i, nd)
         for r in range(6):
@@ -128,7 +136,6 @@ def mass_matrix(jac: np.ndarray, mi: np.ndarray) -> np.ndarray:
     for a in range(nd):
         for b in range(a):
             m[a, b] = m[b, a]
-    return m
 
 
 @njit(**_JIT)
@@ -144,20 +151,24 @@ def _add_jt_wrench(jac_i: np.ndarray, wrench: np.ndarray, out: np.ndarray, k: in
 @njit(**_JIT)
 def world_vector_in_links(rel_rots: np.ndarray, quat: np.ndarray, v: np.ndarray) -> np.ndarray:
     """A world-frame vector in every link frame, R_{n,i}^T R_b^T v. Shape (L, 3)."""
-    rb = kin.quat_to_rot(quat)
-    v_base = np.empty(3)
-    for r in range(3):
-        v_base[r] = rb[0, r] * v[0] + rb[1, r] * v[1] + rb[2, r] * v[2]
+    out = np.empty((rel_rots.shape[0], 3))
+    world_vector_in_links_into(rel_rots, quat, v, np.empty((3, 3)), out)
+    return out
+
+
+@njit(**_JIT)
+def world_vector_in_links_into(
+    rel_rots: np.ndarray, quat: np.ndarray, v: np.ndarray, rb: np.ndarray, out: np.ndarray
+) -> None:
+    """:func:`world_vector_in_links` into ``out`` (L, 3), ``rb`` (3, 3) as scratch."""
+    kin.quat_to_rot_into(quat, rb)
+    vb0 = rb[0, 0] * v[0] + rb[1, 0] * v[1] + rb[2, 0] * v[2]
+    vb1 = rb[0, 1] * v[0] + rb[1, 1] * v[1] + rb[2, 1] * v[2]
+    vb2 = rb[0, 2] * v[0] + rb[1, 2] * v[1] + rb[2, 2] * v[2]
     n_links = rel_rots.shape[0]
-    out = np.empty((n_links, 3))
     for i in range(n_links):
         for r in range(3):
-            out[i, r] = (
-                rel_rots[i, 0, r] * v_base[0]
-                + rel_rots[i, 1, r] * v_base[1]
-                + rel_rots[i, 2, r] * v_base[2]
-            )
-    return out
+            out[i, r] = rel_rots[i, 0, r] * vb0 + rel_rots[i, 1, r] * vb1 + rel_rots[i, 2, r] * vb2
 
 
 @njit(**_JIT)
@@ -180,12 +191,39 @@ def restoring_wrench(f_coef: float, m_coef: np.ndarray, gamma: np.ndarray) -> np
 
 
 @njit(**_JIT)
+def _add_restoring_wrench(
+    f_coef: float, m_coef: np.ndarray, gamma: np.ndarray, out: np.ndarray
+) -> None:
+    """out += :func:`restoring_wrench` (no allocation, same arithmetic)."""
+    out[0] += f_coef * gamma[0]
+    out[1] += f_coef * gamma[1]
+    out[2] += f_coef * gamma[2]
+    out[3] += m_coef[1] * gamma[2] - m_coef[2] * gamma[1]
+    out[4] += m_coef[2] * gamma[0] - m_coef[0] * gamma[2]
+    out[5] += m_coef[0] * gamma[1] - m_coef[1] * gamma[0]
+
+
+@njit(**_JIT)
 def link_bias_wrench(
     mi: np.ndarray, dlin: np.ndarray, dquad: np.ndarray, twist: np.ndarray, acc: np.ndarray
 ) -> np.ndarray:
     """M_i c_i - W_i V_i + D_i(V_i) V_i for one link (4.60)-(4.62). Shape (6,)."""
-    mom = np.empty(6)
     out = np.empty(6)
+    link_bias_wrench_into(mi, dlin, dquad, twist, acc, np.empty(6), out)
+    return out
+
+
+@njit(**_JIT)
+def link_bias_wrench_into(
+    mi: np.ndarray,
+    dlin: np.ndarray,
+    dquad: np.ndarray,
+    twist: np.ndarray,
+    acc: np.ndarray,
+    mom: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """:func:`link_bias_wrench` into ``out`` (6,), ``mom`` (6,) as scratch."""
     for r in range(6):  # explicit loops: numba's matmul calls BLAS, slow at 6 x 6
         m_acc = 0.0
         o_acc = 0.0
@@ -204,7 +242,6 @@ def link_bias_wrench(
     out[5] += v0 * p1 - v1 * p0 + w0 * h1 - w1 * h0
     for r in range(6):
         out[r] += (dlin[r] + dquad[r] * abs(twist[r])) * twist[r]
-    return out
 
 
 @njit(**_JIT)
@@ -229,6 +266,24 @@ def link_bias_wrench_current(
     damping in the relative twist V_r = V - (vc, 0); includes -M_A dV_c/dt with
     dV_c/dt = (vc x omega, 0) (irrotational current, constant in the world frame).
     """
+    out = np.empty(6)
+    link_bias_wrench_current_into(mi, ma, dlin, dquad, twist, acc, vc, np.empty(6), out)
+    return out
+
+
+@njit(**_JIT)
+def link_bias_wrench_current_into(
+    mi: np.ndarray,
+    ma: np.ndarray,
+    dlin: np.ndarray,
+    dquad: np.ndarray,
+    twist: np.ndarray,
+    acc: np.ndarray,
+    vc: np.ndarray,
+    mom: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """:func:`link_bias_wrench_current` into ``out`` (6,), ``mom`` (6,) as scratch."""
     v0, v1, v2, w0, w1, w2 = twist[0], twist[1], twist[2], twist[3], twist[4], twist[5]
     c0, c1, c2 = vc[0], vc[1], vc[2]
     # dV_c/dt in the link frame: d(R^T v_c)/dt = -omega x (R^T v_c) = vc x omega
@@ -236,8 +291,6 @@ def link_bias_wrench_current(
     dc1 = c2 * w0 - c0 * w2
     dc2 = c0 * w1 - c1 * w0
     r0, r1, r2 = v0 - c0, v1 - c1, v2 - c2  # relative linear velocity
-    mom = np.empty(6)
-    out = np.empty(6)
     for r in range(6):
         m_acc = 0.0
         o_acc = 0.0
@@ -265,7 +318,6 @@ def link_bias_wrench_current(
     out[2] += (dlin[2] + dquad[2] * abs(r2)) * r2
     for r in range(3, 6):
         out[r] += (dlin[r] + dquad[r] * abs(twist[r])) * twist[r]
-    return out
 
 
 @njit(**_JIT)
@@ -273,57 +325,207 @@ def _unit_quat(q: np.ndarray) -> np.ndarray:
     return q / np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
 
 
+# ------------------------------------------------------------------------ workspace
+# The allocation-free kernels (``*_ws``) take a workspace tuple of scratch arrays
+# from :func:`make_workspace`; the env's integrator and the safety certificate both
+# step the model through them, so the two agree bit for bit. Entries:
+WS_ROTS = 0  # joint rotations (n, 3, 3)
+WS_JAC = 1  # link body Jacobians (L, 6, 6+n); J_0 = [I 0], unused entries stay zero
+WS_TWIST = 2  # link twists (L, 6)
+WS_ACC = 3  # velocity-product accelerations dJ_i/dt zeta (L, 6)
+WS_REL = 4  # link rotations relative to the base (L, 3, 3)
+WS_GAMMA = 5  # gravity direction in every link (L, 3)
+WS_VC = 6  # current velocity in every link (L, 3)
+WS_VEC6 = 7  # two 6-vector scratch rows (momentum, wrench)
+WS_M = 8  # mass matrix (6+n, 6+n)
+WS_TMP = 9  # M_i J_i scratch (6, 6+n)
+WS_LOW = 10  # lower Cholesky factor of M (6+n, 6+n)
+WS_VECS = 11  # rows: bias, tau, rhs, spare (4, 6+n)
+WS_QUAT = 12  # unit base quaternion (4,)
+WS_ROT3 = 13  # 3 x 3 scratch
+WS_STAGES = 14  # integrator stages k1..k4 and the stage state (5, 13+2n)
+WS_POSES = 15  # link poses (L, 4, 4), last rows (0, 0, 0, 1)
+WS_B = 16  # actuator matrix (6+n, p+n), joint columns (0; I)
+WS_FLAGS = 17  # [Cholesky of M succeeded]
+
+
+@njit(**_JIT)
+def make_workspace(pk: tuple):
+    """Scratch arrays for the allocation-free ``*_ws`` kernels of one vehicle (``pk``)."""
+    n = pk[1].shape[0]
+    p = pk[7].shape[0]
+    nd = 6 + n
+    n_links = n + 1
+    jac = np.zeros((n_links, 6, nd))
+    for r in range(6):
+        jac[0, r, r] = 1.0
+    poses = np.zeros((n_links, 4, 4))
+    for i in range(n_links):
+        poses[i, 3, 3] = 1.0
+    bmat = np.zeros((nd, p + n))
+    for j in range(n):
+        bmat[6 + j, p + j] = 1.0
+    return (
+        np.empty((n, 3, 3)),
+        jac,
+        np.empty((n_links, 6)),
+        np.empty((n_links, 6)),
+        np.empty((n_links, 3, 3)),
+        np.empty((n_links, 3)),
+        np.empty((n_links, 3)),
+        np.empty((2, 6)),
+        np.empty((nd, nd)),
+        np.empty((6, nd)),
+        np.zeros((nd, nd)),
+        np.empty((4, nd)),
+        np.empty(4),
+        np.empty((3, 3)),
+        np.empty((5, 7 + n + nd)),
+        poses,
+        bmat,
+        np.zeros(1, dtype=np.int64),
+    )
+
+
+@njit(**_JIT)
+def assemble_ws(x: np.ndarray, pk: tuple, ws: tuple) -> None:
+    """Rotations, Jacobians, twists, bias and M at state x, into the workspace.
+
+    In a current (``pk[CURRENT]`` non-zero) with relative velocities (module doc);
+    at zero current the still-water arithmetic.
+    """
+    rots, jac, twist, acc, rel, gam, vc = ws[0], ws[1], ws[2], ws[3], ws[4], ws[5], ws[6]
+    mom, w = ws[WS_VEC6][0], ws[WS_VEC6][1]
+    bias, quat, r3 = ws[WS_VECS][0], ws[WS_QUAT], ws[WS_ROT3]
+    lengths, axes, mi, dlin, dquad, f_coef, m_coef = pk[0], pk[1], pk[2], pk[3], pk[4], pk[5], pk[6]
+    n = axes.shape[0]
+    nd = 6 + n
+    norm = np.sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5] + x[6] * x[6])
+    for r in range(4):
+        quat[r] = x[3 + r] / norm
+    theta = x[7 : 7 + n]
+    zeta = x[7 + n :]
+    kin.joint_rotations_into(axes, theta, rots)
+    kin.link_jacobians_into(lengths, axes, rots, jac)
+    kin.link_twists_into(lengths, axes, rots, zeta, twist, acc)
+    kin.relative_rotations_into(rots, rel)
+    world_vector_in_links_into(rel, quat, GRAVITY_DIRECTION, r3, gam)
+    bias[:] = 0.0
+    cur = pk[CURRENT]
+    if cur[0] != 0.0 or cur[1] != 0.0 or cur[2] != 0.0:
+        world_vector_in_links_into(rel, quat, cur, r3, vc)
+        ma = pk[ADDED_MASS]
+        for i in range(n + 1):
+            link_bias_wrench_current_into(
+                mi[i], ma[i], dlin[i], dquad[i], twist[i], acc[i], vc[i], mom, w
+            )
+            _add_restoring_wrench(f_coef[i], m_coef[i], gam[i], w)
+            _add_jt_wrench(jac[i], w, bias, min(6 + i, nd))
+    else:
+        for i in range(n + 1):
+            link_bias_wrench_into(mi[i], dlin[i], dquad[i], twist[i], acc[i], mom, w)
+            _add_restoring_wrench(f_coef[i], m_coef[i], gam[i], w)
+            _add_jt_wrench(jac[i], w, bias, min(6 + i, nd))
+    mass_matrix_into(jac, mi, ws[WS_TMP], ws[WS_M])
+
+
+@njit(**_JIT)
+def cholesky_into(a: np.ndarray, low: np.ndarray) -> bool:
+    """Lower Cholesky factor of a symmetric a into low's lower triangle; False if a is not PD.
+
+    A NaN pivot counts as a failure.
+    """
+    nd = a.shape[0]
+    for j in range(nd):
+        s = a[j, j]
+        for k in range(j):
+            s -= low[j, k] * low[j, k]
+        if not s > 0.0:
+            return False
+        d = np.sqrt(s)
+        low[j, j] = d
+        for i in range(j + 1, nd):
+            s = a[i, j]
+            for k in range(j):
+                s -= low[i, k] * low[j, k]
+            low[i, j] = s / d
+    return True
+
+
+@njit(**_JIT)
+def cho_solve_into(low: np.ndarray, rhs: np.ndarray, out: np.ndarray) -> None:
+    """Solve L L^T out = rhs (forward, then back substitution); out must not alias rhs."""
+    nd = rhs.shape[0]
+    for i in range(nd):
+        s = rhs[i]
+        for k in range(i):
+            s -= low[i, k] * out[k]
+        out[i] = s / low[i, i]
+    for i in range(nd - 1, -1, -1):
+        s = out[i]
+        for k in range(i + 1, nd):
+            s -= low[k, i] * out[k]
+        out[i] = s / low[i, i]
+
+
+@njit(**_JIT)
+def factor_ws(ws: tuple) -> bool:
+    """Cholesky-factor the workspace's M (after :func:`assemble_ws`); record success."""
+    ok = cholesky_into(ws[WS_M], ws[WS_LOW])
+    ws[WS_FLAGS][0] = 1 if ok else 0
+    return ok
+
+
+@njit(**_JIT)
+def accel_ws(x: np.ndarray, u: np.ndarray, pk: tuple, ws: tuple, out: np.ndarray) -> None:
+    """x_dot at (x, u) into out, from the terms :func:`assemble_ws`/:func:`factor_ws` left.
+
+    The workspace must hold the terms of this x; M zeta_dot = B u - bias is solved with
+    the Cholesky factor (LU if it failed, as for a non-finite state, which then raises).
+    """
+    n = pk[1].shape[0]
+    nd = 6 + n
+    thr_link, thr_wrench = pk[7], pk[8]
+    p = thr_link.shape[0]
+    jac = ws[WS_JAC]
+    vecs = ws[WS_VECS]
+    bias, tau, rhs = vecs[0], vecs[1], vecs[2]
+    w = ws[WS_VEC6][1]
+    tau[:] = 0.0
+    for j in range(p):
+        link = thr_link[j]
+        for s in range(6):
+            w[s] = thr_wrench[j, s] * u[j]
+        _add_jt_wrench(jac[link], w, tau, min(6 + link, nd))
+    for j in range(n):
+        tau[6 + j] += u[p + j]
+    kinematic_rates_into(x, n, ws[WS_QUAT], ws[WS_ROT3], out)
+    for i in range(nd):
+        rhs[i] = tau[i] - bias[i]
+    if ws[WS_FLAGS][0] == 1:
+        cho_solve_into(ws[WS_LOW], rhs, out[7 + n :])
+    else:
+        out[7 + n :] = np.linalg.solve(ws[WS_M], rhs)
+
+
+@njit(**_JIT)
+def state_derivative_ws(x: np.ndarray, u: np.ndarray, pk: tuple, ws: tuple, out: np.ndarray):
+    """x_dot = f(x) + g(x) u into out, allocation-free (workspace ``ws``)."""
+    assemble_ws(x, pk, ws)
+    factor_ws(ws)
+    accel_ws(x, u, pk, ws, out)
+
+
 @njit(**_JIT)
 def generalized_terms(x: np.ndarray, pk: tuple):
     """Mass matrix, bias and link quantities at state x.
 
-    Returns ``(M, bias, jac, rots)`` with bias = C zeta + D zeta + g (Shape (6+n,)).
-    In a current (``pk[CURRENT]`` non-zero) :func:`generalized_terms_in_current`.
+    Returns ``(M, bias, jac, rots)`` with bias = C zeta + D zeta + g (Shape (6+n,)),
+    the arithmetic of :func:`assemble_ws` (relative velocities in a current).
     """
-    cur = pk[CURRENT]
-    if cur[0] != 0.0 or cur[1] != 0.0 or cur[2] != 0.0:
-        return generalized_terms_in_current(x, pk)
-    lengths, axes, mi, dlin, dquad, f_coef, m_coef = pk[0], pk[1], pk[2], pk[3], pk[4], pk[5], pk[6]
-    n = axes.shape[0]
-    quat = _unit_quat(x[3:7])
-    theta = x[7 : 7 + n]
-    zeta = x[7 + n :]
-    rots = kin.joint_rotations(axes, theta)
-    jac = kin.link_jacobians(lengths, axes, rots)
-    twist, acc = kin.link_twists(lengths, axes, rots, zeta)
-    nd = 6 + n
-    bias = np.zeros(nd)
-    rel = kin.relative_rotations(rots)
-    gam = gravity_in_links(rel, quat)
-    for i in range(n + 1):
-        w = link_bias_wrench(mi[i], dlin[i], dquad[i], twist[i], acc[i])
-        w += restoring_wrench(f_coef[i], m_coef[i], gam[i])
-        _add_jt_wrench(jac[i], w, bias, min(6 + i, nd))
-    return mass_matrix(jac, mi), bias, jac, rots
-
-
-@njit(**_JIT)
-def generalized_terms_in_current(x: np.ndarray, pk: tuple):
-    """:func:`generalized_terms` with the current ``pk[CURRENT]`` (relative velocities)."""
-    lengths, axes, mi, dlin, dquad, f_coef, m_coef = pk[0], pk[1], pk[2], pk[3], pk[4], pk[5], pk[6]
-    n = axes.shape[0]
-    quat = _unit_quat(x[3:7])
-    theta = x[7 : 7 + n]
-    zeta = x[7 + n :]
-    rots = kin.joint_rotations(axes, theta)
-    jac = kin.link_jacobians(lengths, axes, rots)
-    twist, acc = kin.link_twists(lengths, axes, rots, zeta)
-    nd = 6 + n
-    bias = np.zeros(nd)
-    rel = kin.relative_rotations(rots)
-    gam = gravity_in_links(rel, quat)
-    vc = current_in_links(rel, quat, pk[CURRENT])
-    ma = pk[ADDED_MASS]
-    for i in range(n + 1):
-        w = link_bias_wrench_current(mi[i], ma[i], dlin[i], dquad[i], twist[i], acc[i], vc[i])
-        w += restoring_wrench(f_coef[i], m_coef[i], gam[i])
-        _add_jt_wrench(jac[i], w, bias, min(6 + i, nd))
-    return mass_matrix(jac, mi), bias, jac, rots
+    ws = make_workspace(pk)
+    assemble_ws(x, pk, ws)
+    return ws[WS_M], ws[WS_VECS][0].copy(), ws[WS_JAC], ws[WS_ROTS]
 
 
 @njit(**_JIT)
@@ -333,15 +535,24 @@ def actuator_matrix(jac: np.ndarray, thr_link: np.ndarray, thr_wrench: np.ndarra
     n = nd - 6
     p = thr_link.shape[0]
     b = np.zeros((nd, p + n))
-    col = np.zeros(nd)
-    for j in range(p):
-        col[:] = 0.0
-        link = thr_link[j]
-        _add_jt_wrench(jac[link], thr_wrench[j], col, min(6 + link, nd))
-        b[:, j] = col
     for j in range(n):
         b[6 + j, p + j] = 1.0
+    actuator_matrix_into(jac, thr_link, thr_wrench, b)
     return b
+
+
+@njit(**_JIT)
+def actuator_matrix_into(
+    jac: np.ndarray, thr_link: np.ndarray, thr_wrench: np.ndarray, b: np.ndarray
+) -> None:
+    """The thruster columns of B into ``b``, whose joint columns must already be (0; I)."""
+    nd = jac.shape[2]
+    p = thr_link.shape[0]
+    for j in range(p):
+        for r in range(nd):
+            b[r, j] = 0.0
+        link = thr_link[j]
+        _add_jt_wrench(jac[link], thr_wrench[j], b[:, j], min(6 + link, nd))
 
 
 @njit(**_JIT)
@@ -364,28 +575,39 @@ def input_force(
 @njit(**_JIT)
 def kinematic_rates(x: np.ndarray, n: int) -> np.ndarray:
     """xi_dot = J_xi(q) zeta (4.7)-(4.10). Shape (7+n,)."""
-    quat = _unit_quat(x[3:7])
-    zeta = x[7 + n :]
     out = np.empty(7 + n)
-    rot = kin.quat_to_rot(quat)
-    tq = kin.quat_rate_matrix(quat)
-    for r in range(3):
-        out[r] = rot[r, 0] * zeta[0] + rot[r, 1] * zeta[1] + rot[r, 2] * zeta[2]
-    for r in range(4):
-        out[3 + r] = tq[r, 0] * zeta[3] + tq[r, 1] * zeta[4] + tq[r, 2] * zeta[5]
-    out[7:] = zeta[6:]
+    kinematic_rates_into(x, n, np.empty(4), np.empty((3, 3)), out)
     return out
 
 
 @njit(**_JIT)
+def kinematic_rates_into(
+    x: np.ndarray, n: int, quat: np.ndarray, rot: np.ndarray, out: np.ndarray
+) -> None:
+    """:func:`kinematic_rates` into ``out[:7+n]``; ``quat`` (4,), ``rot`` (3, 3) scratch."""
+    norm = np.sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5] + x[6] * x[6])
+    for r in range(4):
+        quat[r] = x[3 + r] / norm
+    zeta = x[7 + n :]
+    kin.quat_to_rot_into(quat, rot)
+    for r in range(3):
+        out[r] = rot[r, 0] * zeta[0] + rot[r, 1] * zeta[1] + rot[r, 2] * zeta[2]
+    # T_q(q) = 0.5 [[-e1 -e2 -e3], [eta -e3 e2], [e3 eta -e1], [-e2 e1 eta]] (4.10)
+    eta, e1, e2, e3 = 0.5 * quat[0], 0.5 * quat[1], 0.5 * quat[2], 0.5 * quat[3]
+    w0, w1, w2 = zeta[3], zeta[4], zeta[5]
+    out[3] = -e1 * w0 + -e2 * w1 + -e3 * w2
+    out[4] = eta * w0 + -e3 * w1 + e2 * w2
+    out[5] = e3 * w0 + eta * w1 + -e1 * w2
+    out[6] = -e2 * w0 + e1 * w1 + eta * w2
+    for j in range(n):
+        out[7 + j] = zeta[6 + j]
+
+
+@njit(**_JIT)
 def state_derivative(x: np.ndarray, u: np.ndarray, pk: tuple) -> np.ndarray:
-    """x_dot = f(x) + g(x) u (4.50)-(4.52), solved with M (no explicit inverse)."""
-    n = pk[1].shape[0]
-    m, bias, jac, _ = generalized_terms(x, pk)
-    tau = input_force(jac, pk[7], pk[8], u)
+    """x_dot = f(x) + g(x) u (4.50)-(4.52), solved with M (Cholesky, no explicit inverse)."""
     out = np.empty(x.shape[0])
-    out[: 7 + n] = kinematic_rates(x, n)
-    out[7 + n :] = np.linalg.solve(m, tau - bias)
+    state_derivative_ws(x, u, pk, make_workspace(pk), out)
     return out
 
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from aiauv_gym.model.dynamics import state_derivative
+from aiauv_gym.model.dynamics import WS_STAGES, accel_ws, make_workspace, state_derivative_ws
 
 _JIT = {"cache": True, "nogil": True}
 
@@ -31,25 +31,104 @@ def _renormalise(x: np.ndarray) -> None:
 
 
 @njit(**_JIT)
+def rk4_step_ws(
+    x: np.ndarray,
+    u: np.ndarray,
+    h: float,
+    pk: tuple,
+    ws: tuple,
+    out: np.ndarray,
+    k1_ready: bool,
+) -> None:
+    """One classical RK4 step of length h [s] into ``out`` (must not alias x).
+
+    ``k1_ready``: the workspace already holds the model terms at x
+    (:func:`~aiauv_gym.model.dynamics.assemble_ws` and ``factor_ws``), so k1 only
+    needs the input (bit for bit the same k1). Leaves the terms of the last stage.
+    """
+    st = ws[WS_STAGES]
+    k1, k2, k3, k4, xt = st[0], st[1], st[2], st[3], st[4]
+    ns = x.shape[0]
+    if k1_ready:
+        accel_ws(x, u, pk, ws, k1)
+    else:
+        state_derivative_ws(x, u, pk, ws, k1)
+    for i in range(ns):
+        xt[i] = x[i] + 0.5 * h * k1[i]
+    state_derivative_ws(xt, u, pk, ws, k2)
+    for i in range(ns):
+        xt[i] = x[i] + 0.5 * h * k2[i]
+    state_derivative_ws(xt, u, pk, ws, k3)
+    for i in range(ns):
+        xt[i] = x[i] + h * k3[i]
+    state_derivative_ws(xt, u, pk, ws, k4)
+    c = h / 6.0
+    for i in range(ns):
+        out[i] = x[i] + c * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    _renormalise(out)
+
+
+@njit(**_JIT)
+def bs3_step_ws(
+    x: np.ndarray,
+    u: np.ndarray,
+    h: float,
+    pk: tuple,
+    ws: tuple,
+    out: np.ndarray,
+    k1_ready: bool,
+) -> None:
+    """One Bogacki-Shampine (ode3) step of length h [s] into ``out`` (see :func:`rk4_step_ws`)."""
+    st = ws[WS_STAGES]
+    k1, k2, k3, xt = st[0], st[1], st[2], st[4]
+    ns = x.shape[0]
+    if k1_ready:
+        accel_ws(x, u, pk, ws, k1)
+    else:
+        state_derivative_ws(x, u, pk, ws, k1)
+    for i in range(ns):
+        xt[i] = x[i] + 0.5 * h * k1[i]
+    state_derivative_ws(xt, u, pk, ws, k2)
+    for i in range(ns):
+        xt[i] = x[i] + 0.75 * h * k2[i]
+    state_derivative_ws(xt, u, pk, ws, k3)
+    c = h / 9.0
+    for i in range(ns):
+        out[i] = x[i] + c * (2.0 * k1[i] + 3.0 * k2[i] + 4.0 * k3[i])
+    _renormalise(out)
+
+
+@njit(**_JIT)
+def substep_ws(
+    x: np.ndarray,
+    u: np.ndarray,
+    h: float,
+    method: int,
+    pk: tuple,
+    ws: tuple,
+    out: np.ndarray,
+    k1_ready: bool,
+) -> None:
+    """One substep of the env's scheme (0 RK4, 1 BS3) into ``out``."""
+    if method == 0:
+        rk4_step_ws(x, u, h, pk, ws, out, k1_ready)
+    else:
+        bs3_step_ws(x, u, h, pk, ws, out, k1_ready)
+
+
+@njit(**_JIT)
 def rk4_step(x: np.ndarray, u: np.ndarray, h: float, pk: tuple) -> np.ndarray:
     """One classical RK4 step of length h [s]."""
-    k1 = state_derivative(x, u, pk)
-    k2 = state_derivative(x + 0.5 * h * k1, u, pk)
-    k3 = state_derivative(x + 0.5 * h * k2, u, pk)
-    k4 = state_derivative(x + h * k3, u, pk)
-    out = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-    _renormalise(out)
+    out = np.empty(x.shape[0])
+    rk4_step_ws(x, u, h, pk, make_workspace(pk), out, False)
     return out
 
 
 @njit(**_JIT)
 def bs3_step(x: np.ndarray, u: np.ndarray, h: float, pk: tuple) -> np.ndarray:
     """One Bogacki-Shampine (ode3) step of length h [s]."""
-    k1 = state_derivative(x, u, pk)
-    k2 = state_derivative(x + 0.5 * h * k1, u, pk)
-    k3 = state_derivative(x + 0.75 * h * k2, u, pk)
-    out = x + (h / 9.0) * (2.0 * k1 + 3.0 * k2 + 4.0 * k3)
-    _renormalise(out)
+    out = np.empty(x.shape[0])
+    bs3_step_ws(x, u, h, pk, make_workspace(pk), out, False)
     return out
 
 
@@ -59,10 +138,10 @@ def integrate(
 ) -> np.ndarray:
     """Advance x by dt [s] in ``n_sub`` equal substeps; method 0 = RK4, 1 = BS3."""
     h = dt / n_sub
+    ws = make_workspace(pk)
     out = x.copy()
+    nxt = np.empty(x.shape[0])
     for _ in range(n_sub):
-        if method == 0:
-            out = rk4_step(out, u, h, pk)
-        else:
-            out = bs3_step(out, u, h, pk)
+        substep_ws(out, u, h, method, pk, ws, nxt, False)
+        out, nxt = nxt, out
     return out

@@ -32,8 +32,15 @@ _JIT = {"cache": True, "fastmath": False, "nogil": True}
 @njit(**_JIT)
 def quat_to_rot(q: np.ndarray) -> np.ndarray:
     """Rotation matrix R(q) = I + 2 eta S(eps) + 2 S(eps)^2 (4.9) of a unit quaternion."""
-    eta, e1, e2, e3 = q[0], q[1], q[2], q[3]
     r = np.empty((3, 3))
+    quat_to_rot_into(q, r)
+    return r
+
+
+@njit(**_JIT)
+def quat_to_rot_into(q: np.ndarray, r: np.ndarray) -> None:
+    """:func:`quat_to_rot` written into ``r[:3, :3]`` (no allocation)."""
+    eta, e1, e2, e3 = q[0], q[1], q[2], q[3]
     r[0, 0] = 1.0 - 2.0 * (e2 * e2 + e3 * e3)
     r[0, 1] = 2.0 * (e1 * e2 - eta * e3)
     r[0, 2] = 2.0 * (e1 * e3 + eta * e2)
@@ -43,7 +50,6 @@ def quat_to_rot(q: np.ndarray) -> np.ndarray:
     r[2, 0] = 2.0 * (e1 * e3 - eta * e2)
     r[2, 1] = 2.0 * (e2 * e3 + eta * e1)
     r[2, 2] = 1.0 - 2.0 * (e1 * e1 + e2 * e2)
-    return r
 
 
 @njit(**_JIT)
@@ -61,10 +67,17 @@ def quat_rate_matrix(q: np.ndarray) -> np.ndarray:
 @njit(**_JIT)
 def axis_rotation(axis: np.ndarray, angle: float) -> np.ndarray:
     """Rodrigues' formula exp(S(lambda) theta) (4.23) for a unit axis."""
+    r = np.empty((3, 3))
+    axis_rotation_into(axis, angle, r)
+    return r
+
+
+@njit(**_JIT)
+def axis_rotation_into(axis: np.ndarray, angle: float, r: np.ndarray) -> None:
+    """:func:`axis_rotation` written into ``r`` (no allocation)."""
     c, s = np.cos(angle), np.sin(angle)
     x, y, z = axis[0], axis[1], axis[2]
     v = 1.0 - c
-    r = np.empty((3, 3))
     r[0, 0] = c + x * x * v
     r[0, 1] = x * y * v - z * s
     r[0, 2] = x * z * v + y * s
@@ -74,17 +87,21 @@ def axis_rotation(axis: np.ndarray, angle: float) -> np.ndarray:
     r[2, 0] = z * x * v - y * s
     r[2, 1] = z * y * v + x * s
     r[2, 2] = c + z * z * v
-    return r
 
 
 @njit(**_JIT)
 def joint_rotations(axes: np.ndarray, theta: np.ndarray) -> np.ndarray:
     """Rotation part of every A_i(theta_i). Shape (n, 3, 3)."""
-    n = theta.shape[0]
-    out = np.empty((n, 3, 3))
-    for i in range(n):
-        out[i] = axis_rotation(axes[i], theta[i])
+    out = np.empty((theta.shape[0], 3, 3))
+    joint_rotations_into(axes, theta, out)
     return out
+
+
+@njit(**_JIT)
+def joint_rotations_into(axes: np.ndarray, theta: np.ndarray, out: np.ndarray) -> None:
+    """:func:`joint_rotations` written into ``out`` (n, 3, 3) (no allocation)."""
+    for i in range(theta.shape[0]):
+        axis_rotation_into(axes[i], theta[i], out[i])
 
 
 @njit(**_JIT)
@@ -111,12 +128,25 @@ def link_jacobians(lengths: np.ndarray, axes: np.ndarray, rots: np.ndarray) -> n
     jac = np.zeros((n + 1, 6, nd))
     for r in range(6):
         jac[0, r, r] = 1.0
+    link_jacobians_into(lengths, axes, rots, jac)
+    return jac
+
+
+@njit(**_JIT)
+def link_jacobians_into(
+    lengths: np.ndarray, axes: np.ndarray, rots: np.ndarray, jac: np.ndarray
+) -> None:
+    """:func:`link_jacobians` into ``jac``, which must hold J_0 = [I 0] and zeros elsewhere.
+
+    Writes only the entries that depend on the joint angles (columns < 6 + i of J_i and
+    the joint column's angular rows), so a zeroed workspace can be reused.
+    """
+    n = axes.shape[0]
     for i in range(n):
         _adinv_apply(rots[i], lengths[i], jac[i], jac[i + 1], 6 + i)
         jac[i + 1, 3, 6 + i] = axes[i, 0]
         jac[i + 1, 4, 6 + i] = axes[i, 1]
         jac[i + 1, 5, 6 + i] = axes[i, 2]
-    return jac
 
 
 @njit(**_JIT)
@@ -164,7 +194,24 @@ def link_twists(
     n = axes.shape[0]
     twist = np.zeros((n + 1, 6))
     acc = np.zeros((n + 1, 6))
-    twist[0] = zeta[:6]
+    link_twists_into(lengths, axes, rots, zeta, twist, acc)
+    return twist, acc
+
+
+@njit(**_JIT)
+def link_twists_into(
+    lengths: np.ndarray,
+    axes: np.ndarray,
+    rots: np.ndarray,
+    zeta: np.ndarray,
+    twist: np.ndarray,
+    acc: np.ndarray,
+) -> None:
+    """:func:`link_twists` written into ``twist`` and ``acc`` (L, 6) (no allocation)."""
+    n = axes.shape[0]
+    for r in range(6):
+        twist[0, r] = zeta[r]
+        acc[0, r] = 0.0
     for i in range(n):
         _twist_adinv(rots[i], lengths[i], twist[i], twist[i + 1])
         rate = zeta[6 + i]
@@ -178,7 +225,6 @@ def link_twists(
             acc[i + 1, b] -= rate * (ay * z - az * y)
             acc[i + 1, b + 1] -= rate * (az * x - ax * z)
             acc[i + 1, b + 2] -= rate * (ax * y - ay * x)
-    return twist, acc
 
 
 @njit(**_JIT)
@@ -188,15 +234,25 @@ def link_poses(
     """World poses H_i of every link frame (4.14)-(4.16). Shape (L, 4, 4)."""
     n = rots.shape[0]
     poses = np.zeros((n + 1, 4, 4))
-    poses[0, :3, :3] = quat_to_rot(quat)
-    poses[0, :3, 3] = position
     for i in range(n + 1):
         poses[i, 3, 3] = 1.0
+    link_poses_into(lengths, rots, position, quat, poses)
+    return poses
+
+
+@njit(**_JIT)
+def link_poses_into(
+    lengths: np.ndarray, rots: np.ndarray, position: np.ndarray, quat: np.ndarray, poses: np.ndarray
+) -> None:
+    """:func:`link_poses` into ``poses`` (L, 4, 4), whose last rows must be (0, 0, 0, 1)."""
+    n = rots.shape[0]
+    quat_to_rot_into(quat, poses[0])
+    for r in range(3):
+        poses[0, r, 3] = position[r]
     for i in range(n):
         for r in range(3):
             poses[i + 1, r, 3] = poses[i, r, 3] + lengths[i] * poses[i, r, 0]
         _matmul3(poses[i], rots[i], poses[i + 1])
-    return poses
 
 
 @njit(**_JIT)
@@ -210,9 +266,16 @@ def _matmul3(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
 @njit(**_JIT)
 def relative_rotations(rots: np.ndarray) -> np.ndarray:
     """Rotation of every link frame relative to the base frame, R_{1,i}. Shape (L, 3, 3)."""
-    n = rots.shape[0]
-    out = np.empty((n + 1, 3, 3))
-    out[0] = np.eye(3)
-    for i in range(n):
-        _matmul3(out[i], rots[i], out[i + 1])
+    out = np.empty((rots.shape[0] + 1, 3, 3))
+    relative_rotations_into(rots, out)
     return out
+
+
+@njit(**_JIT)
+def relative_rotations_into(rots: np.ndarray, out: np.ndarray) -> None:
+    """:func:`relative_rotations` written into ``out`` (L, 3, 3) (no allocation)."""
+    for r in range(3):
+        for c in range(3):
+            out[0, r, c] = 1.0 if r == c else 0.0
+    for i in range(rots.shape[0]):
+        _matmul3(out[i], rots[i], out[i + 1])
