@@ -381,6 +381,12 @@ class HierarchicalQP:
         raise_on_failure: Raise :class:`~aiauv_gym.errors.QPError` instead of falling back.
         output_tol: Absolute tolerance added to the carried ``Level.task_rows``
             (``|T u - T u*| <= tau + output_tol``); 0 keeps the outputs exactly.
+        soften: Try rung 2 (level 1 with softened barriers) when level 1 fails
+            (default); False goes straight to rung 3 (a caller that discards every
+            answer but rung 0, like the safety filter's projection, skips that QP).
+        confirm_infeasible: Passed to every level's
+            :class:`~aiauv_gym.control.qp.DenseQP` (re-solve DAQP's "infeasible"
+            with Clarabel).
 
     Raises:
         ConfigurationError: For no levels or negative row counts.
@@ -400,6 +406,8 @@ class HierarchicalQP:
         soften_weight: float = 1e6,
         raise_on_failure: bool = False,
         output_tol: float = 0.0,
+        soften: bool = True,
+        confirm_infeasible: bool = True,
     ):
         self.m = int(n_inputs)
         self.shapes = tuple(LevelShape(*map(int, s)) for s in level_shapes)
@@ -417,7 +425,11 @@ class HierarchicalQP:
             raise ParameterError(f"output_tol must be >= 0 and finite, got {output_tol}")
         self.output_tol = float(output_tol)
         self.raise_on_failure, self.backend = bool(raise_on_failure), backend
-        self._qps = [DenseQP(*self._size(k), backend=backend) for k in range(len(self.shapes))]
+        self.soften, self.confirm_infeasible = bool(soften), bool(confirm_infeasible)
+        self._qps = [
+            DenseQP(*self._size(k), backend=backend, confirm_infeasible=self.confirm_infeasible)
+            for k in range(len(self.shapes))
+        ]
         self._soft_qp: DenseQP | None = None
 
     def _limit(self, value: float | np.ndarray, name: str) -> np.ndarray:
@@ -512,7 +524,12 @@ class HierarchicalQP:
         if self._soft_qp is None:
             s = self.shapes[0]
             n_bar = s.n_hard + s.n_soft
-            self._soft_qp = DenseQP(self.m + s.n_clf + n_bar, s.n_clf + n_bar, self.backend)
+            self._soft_qp = DenseQP(
+                self.m + s.n_clf + n_bar,
+                s.n_clf + n_bar,
+                self.backend,
+                confirm_infeasible=self.confirm_infeasible,
+            )
         return self._soft_qp
 
 
@@ -580,7 +597,7 @@ class _Run:
     def execute(self, start: float) -> HierarchyResult:
         """Solve the levels in order, walking down the fallback ladder as needed."""
         u, rung = self._solve_level(0, None, soften=False), 0
-        if u is None:
+        if u is None and self.hqp.soften:
             self.notes.append(f"level 1 failed ({self.results[0].status}); softened barriers")
             u, rung = self._solve_level(0, None, soften=True), 2
         if u is None:

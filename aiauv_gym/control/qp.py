@@ -357,9 +357,17 @@ class _DaqpBackend:
 
     name = "daqp"
 
-    def __init__(self, n_var: int, n_ineq: int, feas_tol: float, fallback: _ClarabelBackend):
+    def __init__(
+        self,
+        n_var: int,
+        n_ineq: int,
+        feas_tol: float,
+        fallback: _ClarabelBackend,
+        confirm_infeasible: bool = True,
+    ):
         self._tol = feas_tol
         self._fallback = fallback
+        self._confirm_infeasible = confirm_infeasible
         self._model = daqp.Model()
         self._ready = False
         self._lower_rows = np.full(n_ineq, -_DAQP_INF)
@@ -392,6 +400,8 @@ class _DaqpBackend:
         if flag == 1 and _accept(pr, z, self._tol):
             return QPResult(z, flag_name, True, elapsed, iterations, pr.objective(z), self.name)
         self._ready = False  # cold start next time: the working set may be bad
+        if flag == -1 and not self._confirm_infeasible:
+            return _failed(flag_name, elapsed, iterations, self.name, "daqp: infeasible")
         res = self._fallback.solve(pr)
         detail = f"daqp {flag_name} (flag {flag}, {iterations} iterations)"
         return res._replace(
@@ -408,6 +418,10 @@ class DenseQP:
         backend: ``"daqp"`` (default, with Clarabel fallback) or ``"clarabel"``.
         feas_tol: Largest :meth:`QPProblem.scaled_violation` accepted from a solver answer.
         clarabel_settings: Extra ``clarabel.DefaultSettings`` attributes to set.
+        confirm_infeasible: With ``"daqp"``, re-solve with Clarabel also when DAQP
+            reports the QP infeasible (default). False takes DAQP's word for it: for
+            callers to whom an infeasible QP only means "no candidate" (the safety
+            filter's projection), saving the Clarabel solve (about 0.5 ms).
 
     Raises:
         ConfigurationError: For a bad size, backend name or Clarabel setting.
@@ -421,6 +435,7 @@ class DenseQP:
         *,
         feas_tol: float = FEASIBILITY_TOL,
         clarabel_settings: dict | None = None,
+        confirm_infeasible: bool = True,
     ):
         if int(n_var) < 1 or int(n_ineq) < 0:
             raise ConfigurationError(f"need n_var >= 1 and n_ineq >= 0, got {n_var}, {n_ineq}")
@@ -428,7 +443,11 @@ class DenseQP:
             raise ConfigurationError(f"backend must be one of {BACKENDS}, got {backend!r}")
         self.n_var, self.n_ineq, self.backend = int(n_var), int(n_ineq), backend
         clar = _ClarabelBackend(self.n_var, self.n_ineq, feas_tol, clarabel_settings)
-        self._impl = clar if backend == "clarabel" else _DaqpBackend(n_var, n_ineq, feas_tol, clar)
+        self._impl = (
+            clar
+            if backend == "clarabel"
+            else _DaqpBackend(n_var, n_ineq, feas_tol, clar, bool(confirm_infeasible))
+        )
 
     def reset(self) -> None:
         """Forget every warm start, so the next answer does not depend on earlier solves."""

@@ -70,6 +70,11 @@ class Certificate(NamedTuple):
             ``"horizon"`` (not at rest within ``max_steps``) or ``"diverged"``.
         plan: The inputs of the rollout, one row per control period (the candidate
             first, then the brake's). Shape (steps, m).
+        period_margins: Lowest ``h_k - margin_k`` of each period of the rollout.
+            Shape (steps,).
+        next_state: The model's state after the first period (the env's next state
+            when the candidate is applied and the model is the plant), or ``None``
+            where the rollout ended inside it. Shape (29,).
     """
 
     ok: bool
@@ -77,9 +82,102 @@ class Certificate(NamedTuple):
     steps: int
     reason: str
     plan: np.ndarray
+    period_margins: np.ndarray | None = None
+    next_state: np.ndarray | None = None
 
 
 _REASONS = ("certified", "barrier", "horizon", "diverged")
+
+
+@njit(**_JIT)
+def _cert_workspace(pk: tuple):
+    """Scratch of the certificate kernels: G = B B^T, its Cholesky factor, vectors, flag."""
+    nd = 6 + pk[1].shape[0]
+    return (
+        np.empty((nd, nd)),
+        np.zeros((nd, nd)),
+        np.empty((4, nd)),
+        np.empty((3, nd)),
+        np.zeros(1, dtype=np.int64),
+    )
+
+
+@njit(**_JIT)
+def _kinematics_ws(x: np.ndarray, pk: tuple, ws: tuple) -> None:
+    """The unit quaternion, joint rotations and link Jacobians at x into ``ws``.
+
+    The same arithmetic as :func:`aiauv_gym.model.dynamics.assemble_ws` (which also
+    fills them), without the dynamics.
+    """
+    n = pk[1].shape[0]
+    quat = ws[dyn.WS_QUAT]
+    norm = np.sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5] + x[6] * x[6])
+    for r in range(4):
+        quat[r] = x[3 + r] / norm
+    kin.joint_rotations_into(pk[1], x[7 : 7 + n], ws[dyn.WS_ROTS])
+    kin.link_jacobians_into(pk[0], pk[1], ws[dyn.WS_ROTS], ws[dyn.WS_JAC])
+
+
+@njit(**_JIT)
+def _actuation_ws(pk: tuple, ws: tuple, cws: tuple) -> float:
+    """B, G = B B^T and G's Cholesky factor from the Jacobians in ``ws``; returns det G.
+
+    Where Cholesky fails (G numerically singular) det G comes from LU, as
+    ``np.linalg.det`` gives it, and the flag ``cws[4][0]`` is 0.
+    """
+    p = pk[7].shape[0]
+    b = ws[dyn.WS_B]
+    dyn.actuator_matrix_into(ws[dyn.WS_JAC], pk[7], pk[8], b)
+    g, low, flag = cws[0], cws[1], cws[4]
+    nd = b.shape[0]
+    for a in range(nd):  # G = Bt Bt^T + diag(0_6, I_n): the joint columns are (0; I)
+        for c in range(a + 1):
+            acc = 0.0
+            for t in range(p):
+                acc += b[a, t] * b[c, t]
+            g[a, c] = acc
+            g[c, a] = acc
+    for j in range(6, nd):
+        g[j, j] += 1.0
+    if dyn.cholesky_into(g, low):
+        flag[0] = 1
+        det = 1.0
+        for i in range(nd):
+            det *= low[i, i] * low[i, i]
+        return det
+    flag[0] = 0
+    return np.linalg.det(g)
+
+
+@njit(**_JIT)
+def _barriers_ws(
+    x: np.ndarray,
+    pk: tuple,
+    ws: tuple,
+    cws: tuple,
+    ee_offset: float,
+    centers: np.ndarray,
+    clearances: np.ndarray,
+    sigma_min: float,
+    limits: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """Every env barrier at x into ``out`` from the kinematics ``ws`` holds for x."""
+    n = pk[1].shape[0]
+    poses = ws[dyn.WS_POSES]
+    kin.link_poses_into(pk[0], ws[dyn.WS_ROTS], x, ws[dyn.WS_QUAT], poses)
+    head = poses[n]
+    k = centers.shape[0]
+    for i in range(k):
+        d2 = 0.0
+        for r in range(3):
+            e = head[r, 3] + ee_offset * head[r, 0] - centers[i, r]
+            d2 += e * e
+        out[i] = math.sqrt(d2) - clearances[i]
+    out[k] = _actuation_ws(pk, ws, cws) - sigma_min
+    for j in range(n):
+        out[k + 1 + j] = x[7 + j] - limits[j, 0]
+        out[k + 1 + n + j] = limits[j, 1] - x[7 + j]
 
 
 @njit(**_JIT)
@@ -97,25 +195,64 @@ def barrier_values(
 
     Writes ``out`` (shape (k + 1 + 2n,)) and returns ``B(theta)`` (shape (6+n, p+n)).
     """
+    ws = dyn.make_workspace(pk)
+    _kinematics_ws(x, pk, ws)
+    _barriers_ws(x, pk, ws, _cert_workspace(pk), ee_offset, centers, clearances, sigma_min, limits, out)
+    return ws[dyn.WS_B]
+
+
+@njit(**_JIT)
+def _brake_ws(
+    x: np.ndarray,
+    pk: tuple,
+    ws: tuple,
+    cws: tuple,
+    gain: float,
+    u_prev: np.ndarray,
+    du_max: float,
+    u_max: float,
+    u: np.ndarray,
+):
+    """The brake into ``u`` from M (``ws``) and B, G's factor (``cws``) at x.
+
+    Returns ``(unclipped, energy)``; ``u`` must not alias ``u_prev``.
+    """
     n = pk[1].shape[0]
-    rots = kin.joint_rotations(pk[1], x[7 : 7 + n])
-    q = x[3:7] / math.sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5] + x[6] * x[6])
-    poses = kin.link_poses(pk[0], rots, x[:3].copy(), q)
-    head = poses[n]
-    k = centers.shape[0]
-    for i in range(k):
-        d2 = 0.0
-        for r in range(3):
-            e = head[r, 3] + ee_offset * head[r, 0] - centers[i, r]
-            d2 += e * e
-        out[i] = math.sqrt(d2) - clearances[i]
-    jac = kin.link_jacobians(pk[0], pk[1], rots)
-    b = dyn.actuator_matrix(jac, pk[7], pk[8])
-    out[k] = gram_determinant(b) - sigma_min
-    for j in range(n):
-        out[k + 1 + j] = x[7 + j] - limits[j, 0]
-        out[k + 1 + n + j] = limits[j, 1] - x[7 + j]
-    return b
+    nd = 6 + n
+    m_mat, b = ws[dyn.WS_M], ws[dyn.WS_B]
+    vec = cws[2]
+    mz, tau, y = vec[0], vec[1], vec[2]
+    zeta = x[7 + n :]
+    energy = 0.0
+    for i in range(nd):
+        acc = 0.0
+        for j in range(nd):
+            acc += m_mat[i, j] * zeta[j]
+        mz[i] = acc
+        energy += zeta[i] * acc
+    energy *= 0.5
+    # B^+ tau = B^T (B B^T)^-1 tau: the least-norm input that produces tau = -K M zeta
+    for i in range(nd):
+        tau[i] = -gain * mz[i]
+    if cws[4][0] == 1:
+        dyn.cho_solve_into(cws[1], tau, y)
+    else:
+        y[:] = np.linalg.solve(cws[0], tau)
+    unclipped = True
+    for j in range(u.shape[0]):
+        acc = 0.0
+        for i in range(nd):
+            acc += b[i, j] * y[i]
+        lo = max(u_prev[j] - du_max, -u_max)
+        hi = min(u_prev[j] + du_max, u_max)
+        if acc < lo:
+            acc = lo
+            unclipped = False
+        elif acc > hi:
+            acc = hi
+            unclipped = False
+        u[j] = acc
+    return unclipped, energy
 
 
 @njit(**_JIT)
@@ -129,77 +266,119 @@ def brake_input(
 ):
     """The brake ``B^+ (-K M zeta)`` clipped into the input and rate box around ``u_prev``.
 
-    Returns ``(u, unclipped, m_inv, jac, energy)``: whether the clip left it unchanged,
-    M^-1, the link Jacobians and the kinetic energy 0.5 zeta^T M zeta [J] at x.
+    Returns ``(u, unclipped, energy)``: whether the clip left it unchanged and the
+    kinetic energy 0.5 zeta^T M zeta [J] at x. The rollout's own arithmetic (bit for
+    bit its brake at the same state).
     """
-    n = pk[1].shape[0]
-    m_mat, _, jac, _ = dyn.generalized_terms(x, pk)
-    b = dyn.actuator_matrix(jac, pk[7], pk[8])
-    zeta = x[7 + n :]
-    mz = m_mat @ zeta
-    energy = 0.5 * (zeta @ mz)
-    # B^+ tau = B^T (B B^T)^-1 tau: the least-norm input that produces tau = -K M zeta
-    tau = -gain * mz
-    u = b.T @ np.linalg.solve(b @ b.T, tau)
-    unclipped = True
-    for j in range(u.shape[0]):
-        lo = max(u_prev[j] - du_max, -u_max)
-        hi = min(u_prev[j] + du_max, u_max)
-        if u[j] < lo:
-            u[j] = lo
-            unclipped = False
-        elif u[j] > hi:
-            u[j] = hi
-            unclipped = False
-    return u, unclipped, np.linalg.inv(m_mat), jac, energy
+    ws = dyn.make_workspace(pk)
+    cws = _cert_workspace(pk)
+    dyn.assemble_ws(x, pk, ws)
+    _actuation_ws(pk, ws, cws)
+    u = np.empty(u_prev.shape[0])
+    unclipped, energy = _brake_ws(x, pk, ws, cws, gain, u_prev, du_max, u_max, u)
+    return u, unclipped, energy
 
 
 @njit(**_JIT)
-def tail_holds(
+def _inv_quad_unit(low: np.ndarray, c: int, y: np.ndarray) -> float:
+    """e_c^T M^-1 e_c = ||L^-1 e_c||^2 for M = L L^T (forward substitution from row c)."""
+    nd = low.shape[0]
+    y[c] = 1.0 / low[c, c]
+    acc = y[c] * y[c]
+    for i in range(c + 1, nd):
+        s = 0.0
+        for m in range(c, i):
+            s -= low[i, m] * y[m]
+        y[i] = s / low[i, i]
+        acc += y[i] * y[i]
+    return acc
+
+
+@njit(**_JIT)
+def _inv_quad(low: np.ndarray, a: np.ndarray, y: np.ndarray) -> float:
+    """a^T M^-1 a = ||L^-1 a||^2 for M = L L^T."""
+    nd = low.shape[0]
+    acc = 0.0
+    for i in range(nd):
+        s = a[i]
+        for m in range(i):
+            s -= low[i, m] * y[m]
+        y[i] = s / low[i, i]
+        acc += y[i] * y[i]
+    return acc
+
+
+@njit(**_JIT)
+def index_gradient(pk: tuple, theta: np.ndarray) -> np.ndarray:
+    """d sigma_b / d theta (n,): Cholesky solves where G is regular, else the adjugate.
+
+    grad_j = sigma tr(G^-1 dG_j) = 2 sigma <G^-1 Bt, dBt_j> (``actuation`` module doc);
+    near-singular G takes the adjugate form, valid for any G.
+    """
+    bt, dbt, _ = act.thruster_columns(pk, theta, False)
+    low, sigma, regular = act._factor(bt)
+    if not regular:
+        _, grad = act._adjugate_gradient(bt, dbt)
+        return grad
+    w = act._chol_solve(low, bt)
+    n = dbt.shape[0]
+    grad = np.empty(n)
+    for j in range(n):
+        grad[j] = sigma * (2.0 * act._inner(w, dbt[j]))
+    return grad
+
+
+@njit(**_JIT)
+def _tail_holds_ws(
     x: np.ndarray,
     pk: tuple,
+    ws: tuple,
+    cws: tuple,
     ee_offset: float,
-    m_inv: np.ndarray,
-    jac: np.ndarray,
     gaps: np.ndarray,
     k: int,
     scale: float,
 ) -> bool:
-    """Whether every barrier gap ``h_i - margin_i`` exceeds ``scale * q_i``.
+    """Whether every barrier gap ``h_i - margin_i`` exceeds ``scale * q_i`` at x.
 
     ``q_i = sqrt(a_i^T M^-1 a_i)`` bounds ``|h_dot_i| / ||zeta||_M`` at x (``a_i`` =
     dh_i/dzeta); obstacles use the whole end-effector position Jacobian (any direction
-    to the centre): ``sqrt(tr(J_p M^-1 J_p^T))``. Cheapest checks first: joints,
-    obstacles, then the actuation index (its gradient costs a 14 x 14 eigensolve).
+    to the centre): ``sqrt(tr(J_p M^-1 J_p^T))``. Every ``a^T M^-1 a`` is ``||L^-1 a||^2``
+    with M's Cholesky factor from ``ws``. Cheapest checks first: joints, obstacles,
+    then the actuation index (its gradient needs B's joint derivatives).
     """
+    if ws[dyn.WS_FLAGS][0] != 1:
+        return False  # M not factored (not numerically positive definite): no bound
     n = pk[1].shape[0]
     nd = 6 + n
+    low = ws[dyn.WS_LOW]
+    y = cws[2][3]
     for j in range(n):
-        q = scale * math.sqrt(max(m_inv[6 + j, 6 + j], 0.0))
+        q = scale * math.sqrt(max(_inv_quad_unit(low, 6 + j, y), 0.0))
         if gaps[k + 1 + j] < q or gaps[k + 1 + n + j] < q:
             return False
     if k > 0:
-        head = jac[n]
+        head = ws[dyn.WS_JAC][n]
         # end-effector body Jacobian (linear rows): the head's, shifted by the tool offset
-        jp = np.empty((3, nd))
+        jp = cws[3]
         for c in range(nd):
             jp[0, c] = head[0, c]
             jp[1, c] = head[1, c] + ee_offset * head[5, c]
             jp[2, c] = head[2, c] - ee_offset * head[4, c]
         tr = 0.0
         for r in range(3):
-            row = jp[r]
-            tr += row @ (m_inv @ row)
+            tr += _inv_quad(low, jp[r], y)
         q = scale * math.sqrt(max(tr, 0.0))
         for i in range(k):
             if gaps[i] < q:
                 return False
-    bm, dbm, _ = act.thruster_columns(pk, x[7 : 7 + n], False)
-    _, grad = act._adjugate_gradient(bm, dbm)
-    g2 = 0.0
-    for i in range(n):
-        for j in range(n):
-            g2 += grad[i] * m_inv[6 + i, 6 + j] * grad[j]
+    grad = index_gradient(pk, x[7 : 7 + n])
+    a = cws[2][2]
+    for i in range(6):
+        a[i] = 0.0
+    for j in range(n):
+        a[6 + j] = grad[j]
+    g2 = _inv_quad(low, a, y)
     return gaps[k] >= scale * math.sqrt(max(g2, 0.0))
 
 
@@ -213,10 +392,22 @@ def substep(x: np.ndarray, u: np.ndarray, h: float, method: int, pk: tuple) -> n
 
 @njit(**_JIT)
 def predict(x: np.ndarray, u: np.ndarray, dt: float, n_sub: int, method: int, pk: tuple):
-    """The state after one control period, by the rollout's own stepping code."""
+    """The state after one control period, by the rollout's own stepping code.
+
+    Like the rollout, each substep's k1 comes from the model terms evaluated at the
+    substep's start for the barriers (``k1_ready``).
+    """
     h = dt / n_sub
+    ws = dyn.make_workspace(pk)
+    x = x.copy()
+    xn = np.empty(x.shape[0])
+    dyn.assemble_ws(x, pk, ws)
+    dyn.factor_ws(ws)
     for _ in range(n_sub):
-        x = substep(x, u, h, method, pk)
+        integ.substep_ws(x, u, h, method, pk, ws, xn, True)
+        x, xn = xn, x
+        dyn.assemble_ws(x, pk, ws)
+        dyn.factor_ws(ws)
     return x
 
 
@@ -240,6 +431,8 @@ def rollout(
     u_max: float,
     max_steps: int,
     plan: np.ndarray,
+    period_min: np.ndarray,
+    x_next: np.ndarray,
 ):
     """Apply ``u0`` for one period, then brake until the tail bound holds.
 
@@ -247,40 +440,68 @@ def rollout(
     rollout ends, certified, once the brake is inside the box (unclipped) and every
     barrier exceeds its tail bound ``tail_factor * q_i * sqrt(2 E) / K`` (module doc).
 
+    One evaluation of the model terms at each substep's end state serves its barriers,
+    the brake and the tail bound there and the next substep's first stage.
+
     Returns ``(code, min_margin, steps)``: code 0 certified, 1 barrier, 2 horizon,
-    3 diverged; ``plan[:steps]`` holds the inputs used.
+    3 diverged; ``plan[:steps]`` holds the inputs used, ``period_min[:steps]`` the
+    lowest ``h_i - margin_i`` of each period (down to the failure) and ``x_next`` the
+    state after the first period (if it was completed).
     """
     nb = margins.shape[0]
     k = centers.shape[0]
     h = dt / n_sub
+    ws = dyn.make_workspace(pk)
+    cws = _cert_workspace(pk)
     vals = np.empty(nb)
     gaps = np.empty(nb)
     x = x0.copy()
+    xn = np.empty(x.shape[0])
     u = u0.copy()
+    u_next = np.empty(u.shape[0])
+    dyn.assemble_ws(x, pk, ws)
+    dyn.factor_ws(ws)
     lowest = np.inf
     for step in range(max_steps):
         plan[step, :] = u
+        period = np.inf
         for _ in range(n_sub):
-            x = substep(x, u, h, method, pk)
+            integ.substep_ws(x, u, h, method, pk, ws, xn, True)
+            x, xn = xn, x
             for i in range(x.shape[0]):
                 if not math.isfinite(x[i]):
+                    period_min[step] = period
                     return 3, lowest, step + 1
-            barrier_values(x, pk, ee_offset, centers, clearances, sigma_min, limits, vals)
+            dyn.assemble_ws(x, pk, ws)  # for the barriers, the brake and the next k1
+            dyn.factor_ws(ws)
+            _barriers_ws(x, pk, ws, cws, ee_offset, centers, clearances, sigma_min, limits, vals)
             for i in range(nb):
                 gap = vals[i] - margins[i]
-                if gap < lowest:
-                    lowest = gap
+                if gap < period:
+                    period = gap
+            if period < lowest:
+                lowest = period
             if lowest < 0.0:
+                period_min[step] = period
                 return 1, lowest, step + 1
-        u_next, unclipped, m_inv, jac, energy = brake_input(x, pk, gain, u, du_max, u_max)
+        period_min[step] = period
+        if step == 0:
+            x_next[:] = x
+        unclipped, energy = _brake_ws(x, pk, ws, cws, gain, u, du_max, u_max, u_next)
         if unclipped:
             scale = tail_factor * math.sqrt(2.0 * max(energy, 0.0)) / gain
             for i in range(nb):
                 gaps[i] = vals[i] - margins[i]
-            if tail_holds(x, pk, ee_offset, m_inv, jac, gaps, k, scale):
+            if _tail_holds_ws(x, pk, ws, cws, ee_offset, gaps, k, scale):
                 return 0, lowest, step + 1
-        u = u_next
+        u, u_next = u_next, u
     return 2, lowest, max_steps
+
+
+def _same_bits(a: np.ndarray, b: object) -> bool:
+    """Whether b, as float64, is a bit for bit (signed zeros included)."""
+    b = np.ascontiguousarray(b, dtype=np.float64)
+    return a.shape == b.shape and a.tobytes() == b.tobytes()
 
 
 class BackupCertifier:
@@ -322,11 +543,15 @@ class BackupCertifier:
         self.max_steps = int(max_steps)
         self._margin_by_kind = {} if margins is None else dict(margins)
         self._plan = np.zeros((self.max_steps, model.n_inputs))
+        self._period_min = np.zeros(self.max_steps)
+        self._x_next = np.zeros(model.n_state)
+        self._last_ok: tuple | None = None
         self.set_obstacles(env.obstacles, env.obstacle_margin)
 
     def set_obstacles(self, obstacles, obstacle_margin: float) -> None:
         """Install the env's obstacles (centre [m], radius [m]) and their margin [m]."""
         k = len(obstacles)
+        self._last_ok = None
         self._centers = np.array([np.asarray(c, float) for c, _ in obstacles]).reshape(k, 3)
         self._clear = np.array([float(r) + float(obstacle_margin) for _, r in obstacles])
         n = self._limits.shape[0]
@@ -354,9 +579,14 @@ class BackupCertifier:
             u: Candidate input [N, N m]. Shape (15,).
             margins: Per-barrier margins for this call (default :attr:`margins`).
         """
+        u = np.array(u, dtype=np.float64)
+        margins = self._margins if margins is None else np.array(margins, dtype=np.float64)
+        if self._plan.shape[0] != self.max_steps:  # max_steps changed after construction
+            self._plan = np.zeros((self.max_steps, self._plan.shape[1]))
+            self._period_min = np.zeros(self.max_steps)
         code, lowest, steps = rollout(
             x,
-            np.ascontiguousarray(u, dtype=np.float64),
+            u,
             self._dt,
             self._n_sub,
             self._method,
@@ -366,17 +596,71 @@ class BackupCertifier:
             self._clear,
             self._sigma_min,
             self._limits,
-            self._margins if margins is None else np.ascontiguousarray(margins, dtype=np.float64),
+            margins,
             self.brake_rate,
             self.tail_factor,
             self._du_max,
             self._u_max,
             self.max_steps,
             self._plan,
+            self._period_min,
+            self._x_next,
         )
-        return Certificate(
-            code == 0, float(lowest), int(steps), _REASONS[code], self._plan[:steps].copy()
+        done = steps > 1 or code in (0, 2)  # the first period was completed
+        result = Certificate(
+            code == 0,
+            float(lowest),
+            int(steps),
+            _REASONS[code],
+            self._plan[:steps].copy(),
+            self._period_min[:steps].copy(),
+            self._x_next.copy() if done else None,
         )
+        if result.ok:
+            self._last_ok = (margins.copy(), self._config(), result)
+        return result
+
+    def _config(self) -> tuple:
+        """Everything besides (x, u, margins) that a rollout depends on."""
+        current = self._pk[dyn.CURRENT]
+        return (
+            self.brake_rate,
+            self.tail_factor,
+            self.max_steps,
+            float(current[0]),
+            float(current[1]),
+            float(current[2]),
+        )
+
+    def continuation(
+        self, x: np.ndarray, u_prev: np.ndarray, margins: np.ndarray | None = None
+    ) -> Certificate | None:
+        """The brake's certificate at x, if it is the tail of the last certified rollout.
+
+        When the last successful :meth:`certify` started with ``u_prev``, lasted at least
+        two periods, predicted exactly ``x`` after its first period (bit for bit: the
+        env applied ``u_prev`` and the model is the plant), and used the same margins,
+        obstacles and settings, then ``certify(x, brake(x, u_prev), margins)`` would
+        re-simulate that rollout's remaining periods with the same inputs: this returns
+        that certificate without the rollout (same ok, steps, min_barrier, plan).
+        Otherwise ``None``.
+        """
+        if self._last_ok is None:
+            return None
+        m_old, config, old = self._last_ok
+        margins = self._margins if margins is None else np.asarray(margins, dtype=np.float64)
+        if (
+            old.steps < 2
+            or old.next_state is None
+            or config != self._config()
+            or not _same_bits(old.plan[0], u_prev)
+            or not _same_bits(old.next_state, x)
+            or not _same_bits(m_old, margins)
+        ):
+            return None
+        tail = old.period_margins[1:]
+        plan = old.plan[1:].copy()
+        return Certificate(True, float(tail.min()), old.steps - 1, "certified", plan, tail.copy())
 
     def predict(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """The state one control period after x with u, as the rollout predicts it."""
@@ -387,7 +671,14 @@ class BackupCertifier:
 
     def brake(self, x: np.ndarray, u_prev: np.ndarray) -> np.ndarray:
         """The brake input at state ``x`` after ``u_prev`` (inside the box)."""
-        u, *_ = brake_input(x, self._pk, self.brake_rate, u_prev, self._du_max, self._u_max)
+        u, *_ = brake_input(
+            np.asarray(x, dtype=np.float64),
+            self._pk,
+            self.brake_rate,
+            np.asarray(u_prev, dtype=np.float64),
+            self._du_max,
+            self._u_max,
+        )
         return u
 
     def barrier_values(self, x: np.ndarray) -> np.ndarray:

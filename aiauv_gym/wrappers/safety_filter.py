@@ -333,8 +333,12 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
         result = cert.certify(x, blend, margins)
         if result.ok:
             return self._decision(blend, 2, result, rollouts, qp_status)
-        rollouts += 1
-        result = cert.certify(x, brake, margins)
+        # the brake continues the plan certified one step earlier: when the env is where
+        # that plan predicted (bit for bit), its tail is the brake's certificate
+        result = cert.continuation(x, u_prev, margins)
+        if result is None or result.plan[0].tobytes() != np.asarray(brake, np.float64).tobytes():
+            rollouts += 1
+            result = cert.certify(x, brake, margins)
         if result.ok:
             return self._decision(brake, 3, result, rollouts, qp_status)
         if np.any(margins > 0):
@@ -380,8 +384,17 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
         levels = self._levels(self.filter_barriers(), ctx, u_prev)
         shapes = tuple(LevelShape.of(level) for level in levels)
         if self._qp is None or shapes != self._shapes:
+            # only a fully solved projection is used (rung 0), so no softened level-1
+            # QP and no Clarabel re-solve of DAQP's infeasibility: a candidate less
+            # at worst, never a safety matter
             self._qp = HierarchicalQP(
-                self.m, shapes, base.input_limit, base.du_max, backend=self.backend
+                self.m,
+                shapes,
+                base.input_limit,
+                base.du_max,
+                backend=self.backend,
+                soften=False,
+                confirm_infeasible=False,
             )
             self._shapes = shapes
         # no warm start survives a solve, so a seed (or a pickle) fixes the rollout
