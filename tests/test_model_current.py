@@ -36,11 +36,12 @@ def _relative_energy(model: AIAUV, x: np.ndarray, current: np.ndarray) -> float:
 def test_zero_current_reproduces_the_current_free_model_bit_for_bit(name, variant):
     """Golden data written by the model before currents existed (tests/data/make_golden_*).
 
-    The bias is still the golden one bit for bit. Since the dynamics solve
-    M zeta_dot = B u - bias by a Cholesky factorisation of M instead of LAPACK's LU
-    (issue 8, speed), x_dot and the trajectory differ from the golden data at
-    round-off only: x_dot to rtol 1e-12 (atol 1e-14), each step of the trajectory
-    from its golden start to rtol 1e-11 (atol 1e-12). The zero current still
+    Since the kernels build M by the composite-rigid-body recursion, sum the bias
+    J_i^T w_i by the backward recursion and solve M zeta_dot = B u - bias by a Cholesky
+    factorisation instead of LAPACK's LU (issue 8, speed), x_dot, the bias and the
+    trajectory differ from the golden data at round-off only: x_dot and the bias to
+    rtol 1e-12 (atol 1e-14), each step of the trajectory from its golden start to
+    rtol 1e-11 (atol 1e-12). The zero current still
     reproduces the current-free model bit for bit (whole trajectories).
     """
     golden = np.load(GOLDEN)
@@ -54,7 +55,9 @@ def test_zero_current_reproduces_the_current_free_model_bit_for_bit(name, varian
         x0, us = golden[key + "_x0"], golden[key + "_u"]
         xdot = model.dynamics(x0, us[0])
         np.testing.assert_allclose(xdot, golden[key + "_xdot"], rtol=1e-12, atol=1e-14)
-        assert np.array_equal(model.terms(x0).bias, golden[key + "_bias"])
+        np.testing.assert_allclose(
+            model.terms(x0).bias, golden[key + "_bias"], rtol=1e-12, atol=1e-14
+        )
         traj = golden[key + "_traj"]
         # one step at a time from the golden states: over the whole trajectory the
         # round-off differences grow (up to 1e-6 after 40 steps of large random inputs);

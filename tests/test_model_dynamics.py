@@ -43,6 +43,15 @@ def test_mass_matrix_equals_sum_over_links(model, rng, random_state):
     np.testing.assert_allclose(model.mass_matrix(theta), expected, atol=1e-12)
 
 
+def test_composite_rigid_body_mass_matrix_equals_sum_over_links(model, rng, random_state):
+    """The dynamics kernels' M (composite-rigid-body recursion) is sum J_i^T M_i J_i."""
+    for _ in range(3):
+        x = random_state(model, rng, speed=1.0)
+        m = model.terms(x).M
+        np.testing.assert_array_equal(m, m.T)
+        np.testing.assert_allclose(m, model.mass_matrix(_theta(model, x)), rtol=1e-12, atol=1e-12)
+
+
 def test_kinetic_energy_does_not_depend_on_base_pose(model, rng, random_state):
     x = random_state(model, rng)
     energy = model.kinetic_energy(x)

@@ -21,7 +21,17 @@ V_i = J_i zeta and c_i = dJ_i/dt zeta,
     \qquad -W_i V_i = \begin{bmatrix} \omega\times p \\ v\times p + \omega\times h
     \end{bmatrix}, \; (p, h) = M_i V_i,
 
-and M zeta_dot = B u - n is solved by an LU factorisation.
+summed without forming the J_i by the backward recursion F_n = w_n,
+F_i = w_i + Ad^{-1}(A_i)^T F_{i+1} (joint j gets a_j . F_{j+1}, the base F_0; the
+thrusters' wrenches join their links' w_i the same way, so B u - n is one pass).
+M comes from the composite-rigid-body recursion (:func:`mass_matrix_crba_into`;
+:func:`mass_matrix` keeps the sum over links), and M zeta_dot = B u - n is solved
+by a Cholesky factorisation of the symmetric positive definite M.
+
+The hot kernels (``*_ws``: :func:`assemble_ws`, :func:`factor_ws`,
+:func:`accel_ws`, :func:`state_derivative_ws`) write into a workspace from
+:func:`make_workspace` instead of allocating; the env's integrator and the safety
+certificate step the model through the same ones, so they agree bit for bit.
 
 **Ocean current.** A world-frame current velocity v_c (irrotational, constant over
 a call) enters through the relative twist of every link,
@@ -330,7 +340,7 @@ def _unit_quat(q: np.ndarray) -> np.ndarray:
 # from :func:`make_workspace`; the env's integrator and the safety certificate both
 # step the model through them, so the two agree bit for bit. Entries:
 WS_ROTS = 0  # joint rotations (n, 3, 3)
-WS_JAC = 1  # link body Jacobians (L, 6, 6+n); J_0 = [I 0], unused entries stay zero
+WS_JAC = 1  # link body Jacobians (L, 6, 6+n) (jacobians_ws); J_0 = [I 0], zeros stay
 WS_TWIST = 2  # link twists (L, 6)
 WS_ACC = 3  # velocity-product accelerations dJ_i/dt zeta (L, 6)
 WS_REL = 4  # link rotations relative to the base (L, 3, 3)
@@ -338,15 +348,19 @@ WS_GAMMA = 5  # gravity direction in every link (L, 3)
 WS_VC = 6  # current velocity in every link (L, 3)
 WS_VEC6 = 7  # two 6-vector scratch rows (momentum, wrench)
 WS_M = 8  # mass matrix (6+n, 6+n)
-WS_TMP = 9  # M_i J_i scratch (6, 6+n)
+WS_TMP = 9  # net link wrenches (L, 6)
 WS_LOW = 10  # lower Cholesky factor of M (6+n, 6+n)
-WS_VECS = 11  # rows: bias, tau, rhs, spare (4, 6+n)
+WS_VECS = 11  # rows: spare, spare, rhs, spare (4, 6+n)
 WS_QUAT = 12  # unit base quaternion (4,)
 WS_ROT3 = 13  # 3 x 3 scratch
 WS_STAGES = 14  # integrator stages k1..k4 and the stage state (5, 13+2n)
 WS_POSES = 15  # link poses (L, 4, 4), last rows (0, 0, 0, 1)
 WS_B = 16  # actuator matrix (6+n, p+n), joint columns (0; I)
 WS_FLAGS = 17  # [Cholesky of M succeeded]
+WS_WRENCH = 18  # link bias wrenches w_i = M_i c_i - W_i V_i + D_i V_i + g_i (L, 6)
+WS_IC = 19  # composite inertias (L, 6, 6)
+WS_Y = 20  # 6 x 6 scratch
+WS_F = 21  # three 6-vector scratch rows
 
 
 @njit(**_JIT)
@@ -375,7 +389,7 @@ def make_workspace(pk: tuple):
         np.empty((n_links, 3)),
         np.empty((2, 6)),
         np.empty((nd, nd)),
-        np.empty((6, nd)),
+        np.empty((n_links, 6)),
         np.zeros((nd, nd)),
         np.empty((4, nd)),
         np.empty(4),
@@ -384,49 +398,165 @@ def make_workspace(pk: tuple):
         poses,
         bmat,
         np.zeros(1, dtype=np.int64),
+        np.empty((n_links, 6)),
+        np.empty((n_links, 6, 6)),
+        np.empty((6, 6)),
+        np.empty((3, 6)),
     )
 
 
 @njit(**_JIT)
-def assemble_ws(x: np.ndarray, pk: tuple, ws: tuple) -> None:
-    """Rotations, Jacobians, twists, bias and M at state x, into the workspace.
+def _xt_apply(rot: np.ndarray, length: float, f: np.ndarray, out: np.ndarray) -> None:
+    """out = Ad^-1(A)^T f: a wrench in frame i+1 expressed in frame i (A = (rot, l e_x)).
 
-    In a current (``pk[CURRENT]`` non-zero) with relative velocities (module doc);
-    at zero current the still-water arithmetic.
+    The dual of :func:`aiauv_gym.model.kinematics._adinv_apply`:
+    ``(R f, R tau + p x R f)`` with p = (l, 0, 0). ``out`` must not alias ``f``.
     """
-    rots, jac, twist, acc, rel, gam, vc = ws[0], ws[1], ws[2], ws[3], ws[4], ws[5], ws[6]
-    mom, w = ws[WS_VEC6][0], ws[WS_VEC6][1]
-    bias, quat, r3 = ws[WS_VECS][0], ws[WS_QUAT], ws[WS_ROT3]
+    f0, f1, f2, t0, t1, t2 = f[0], f[1], f[2], f[3], f[4], f[5]
+    g0 = rot[0, 0] * f0 + rot[0, 1] * f1 + rot[0, 2] * f2
+    g1 = rot[1, 0] * f0 + rot[1, 1] * f1 + rot[1, 2] * f2
+    g2 = rot[2, 0] * f0 + rot[2, 1] * f1 + rot[2, 2] * f2
+    out[0] = g0
+    out[1] = g1
+    out[2] = g2
+    out[3] = rot[0, 0] * t0 + rot[0, 1] * t1 + rot[0, 2] * t2
+    out[4] = rot[1, 0] * t0 + rot[1, 1] * t1 + rot[1, 2] * t2 - length * g2
+    out[5] = rot[2, 0] * t0 + rot[2, 1] * t1 + rot[2, 2] * t2 + length * g1
+
+
+@njit(**_JIT)
+def mass_matrix_crba_into(
+    lengths: np.ndarray,
+    axes: np.ndarray,
+    rots: np.ndarray,
+    mi: np.ndarray,
+    ic: np.ndarray,
+    y: np.ndarray,
+    vec: np.ndarray,
+    m: np.ndarray,
+) -> None:
+    r"""M by the composite-rigid-body recursion (same M as :func:`mass_matrix`).
+
+    Composite inertias :math:`I^c_n = M_n`, :math:`I^c_i = M_i + X_i^T I^c_{i+1} X_i`
+    with :math:`X_i = \mathrm{Ad}^{-1}(A_i)`; then :math:`M_{00} = I^c_0`, and the
+    column of joint j is :math:`F = I^c_{j+1} a_j` carried down the chain by
+    :math:`X^T`: :math:`M_{6+l, 6+j} = a_l \cdot F_{l+1}`, :math:`M_{0:6, 6+j} = F_0`.
+    ``ic`` (L, 6, 6), ``y`` (6, 6) and ``vec`` (3, 6) are scratch.
+    """
+    n = axes.shape[0]
+    for r in range(6):
+        for c in range(6):
+            ic[n, r, c] = mi[n, r, c]
+    tmp = vec[2]
+    for i in range(n - 1, -1, -1):
+        rot, length = rots[i], lengths[i]
+        cmp_next = ic[i + 1]
+        for c in range(6):  # Y = X^T C, column by column (C symmetric: its rows)
+            _xt_apply(rot, length, cmp_next[c], tmp)
+            for r in range(6):
+                y[r, c] = tmp[r]
+        for r in range(6):  # row r of X^T C X = Y X is X^T (row r of Y)
+            _xt_apply(rot, length, y[r], tmp)
+            for c in range(r, 6):
+                ic[i, r, c] = mi[i, r, c] + tmp[c]
+        for r in range(6):
+            for c in range(r):
+                ic[i, r, c] = ic[i, c, r]
+    for r in range(6):
+        for c in range(6):
+            m[r, c] = ic[0, r, c]
+    f, g = vec[0], vec[1]
+    for j in range(n):
+        ax0, ax1, ax2 = axes[j, 0], axes[j, 1], axes[j, 2]
+        cmp_j = ic[j + 1]
+        for r in range(6):
+            f[r] = cmp_j[r, 3] * ax0 + cmp_j[r, 4] * ax1 + cmp_j[r, 5] * ax2
+        m[6 + j, 6 + j] = ax0 * f[3] + ax1 * f[4] + ax2 * f[5]
+        for l in range(j - 1, -1, -1):
+            _xt_apply(rots[l + 1], lengths[l + 1], f, g)
+            f, g = g, f
+            v = axes[l, 0] * f[3] + axes[l, 1] * f[4] + axes[l, 2] * f[5]
+            m[6 + l, 6 + j] = v
+            m[6 + j, 6 + l] = v
+        _xt_apply(rots[0], lengths[0], f, g)
+        f, g = g, f
+        for r in range(6):
+            m[r, 6 + j] = f[r]
+            m[6 + j, r] = f[r]
+
+
+@njit(**_JIT)
+def _chain_sum(
+    lengths: np.ndarray, axes: np.ndarray, rots: np.ndarray, w: np.ndarray, vec: np.ndarray, out
+) -> None:
+    """out = sum_i J_i^T w_i for link wrenches w (L, 6), by the backward recursion.
+
+    F_n = w_n, F_i = w_i + X_i^T F_{i+1}; out[6+j] = a_j . F_{j+1}, out[:6] = F_0.
+    ``vec`` (3, 6) is scratch.
+    """
+    n = axes.shape[0]
+    f, g = vec[0], vec[1]
+    for r in range(6):
+        f[r] = w[n, r]
+    for i in range(n - 1, -1, -1):
+        out[6 + i] = axes[i, 0] * f[3] + axes[i, 1] * f[4] + axes[i, 2] * f[5]
+        _xt_apply(rots[i], lengths[i], f, g)
+        for r in range(6):
+            f[r] = w[i, r] + g[r]
+    for r in range(6):
+        out[r] = f[r]
+
+
+@njit(**_JIT)
+def assemble_ws(x: np.ndarray, pk: tuple, ws: tuple) -> None:
+    """Rotations, twists, link bias wrenches and M at state x, into the workspace.
+
+    M by :func:`mass_matrix_crba_into`; the link wrenches w_i (``ws[WS_WRENCH]``) sum to
+    the bias ``sum_i J_i^T w_i`` in :func:`accel_ws` / :func:`bias_ws`. The Jacobians
+    are not needed here (:func:`jacobians_ws`). In a current (``pk[CURRENT]``
+    non-zero) with relative velocities (module doc); at zero current the still-water
+    arithmetic.
+    """
+    rots, twist, acc, rel, gam, vc = ws[0], ws[2], ws[3], ws[4], ws[5], ws[6]
+    mom = ws[WS_VEC6][0]
+    wr, quat, r3 = ws[WS_WRENCH], ws[WS_QUAT], ws[WS_ROT3]
     lengths, axes, mi, dlin, dquad, f_coef, m_coef = pk[0], pk[1], pk[2], pk[3], pk[4], pk[5], pk[6]
     n = axes.shape[0]
-    nd = 6 + n
     norm = np.sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5] + x[6] * x[6])
     for r in range(4):
         quat[r] = x[3 + r] / norm
     theta = x[7 : 7 + n]
     zeta = x[7 + n :]
     kin.joint_rotations_into(axes, theta, rots)
-    kin.link_jacobians_into(lengths, axes, rots, jac)
     kin.link_twists_into(lengths, axes, rots, zeta, twist, acc)
     kin.relative_rotations_into(rots, rel)
     world_vector_in_links_into(rel, quat, GRAVITY_DIRECTION, r3, gam)
-    bias[:] = 0.0
     cur = pk[CURRENT]
     if cur[0] != 0.0 or cur[1] != 0.0 or cur[2] != 0.0:
         world_vector_in_links_into(rel, quat, cur, r3, vc)
         ma = pk[ADDED_MASS]
         for i in range(n + 1):
             link_bias_wrench_current_into(
-                mi[i], ma[i], dlin[i], dquad[i], twist[i], acc[i], vc[i], mom, w
+                mi[i], ma[i], dlin[i], dquad[i], twist[i], acc[i], vc[i], mom, wr[i]
             )
-            _add_restoring_wrench(f_coef[i], m_coef[i], gam[i], w)
-            _add_jt_wrench(jac[i], w, bias, min(6 + i, nd))
+            _add_restoring_wrench(f_coef[i], m_coef[i], gam[i], wr[i])
     else:
         for i in range(n + 1):
-            link_bias_wrench_into(mi[i], dlin[i], dquad[i], twist[i], acc[i], mom, w)
-            _add_restoring_wrench(f_coef[i], m_coef[i], gam[i], w)
-            _add_jt_wrench(jac[i], w, bias, min(6 + i, nd))
-    mass_matrix_into(jac, mi, ws[WS_TMP], ws[WS_M])
+            link_bias_wrench_into(mi[i], dlin[i], dquad[i], twist[i], acc[i], mom, wr[i])
+            _add_restoring_wrench(f_coef[i], m_coef[i], gam[i], wr[i])
+    mass_matrix_crba_into(lengths, axes, rots, mi, ws[WS_IC], ws[WS_Y], ws[WS_F], ws[WS_M])
+
+
+@njit(**_JIT)
+def jacobians_ws(pk: tuple, ws: tuple) -> None:
+    """The link Jacobians into ``ws[WS_JAC]`` from the rotations :func:`assemble_ws` left."""
+    kin.link_jacobians_into(pk[0], pk[1], ws[WS_ROTS], ws[WS_JAC])
+
+
+@njit(**_JIT)
+def bias_ws(pk: tuple, ws: tuple, out: np.ndarray) -> None:
+    """bias = C zeta + D zeta + g = sum_i J_i^T w_i into ``out`` (after :func:`assemble_ws`)."""
+    _chain_sum(pk[0], pk[1], ws[WS_ROTS], ws[WS_WRENCH], ws[WS_F], out)
 
 
 @njit(**_JIT)
@@ -480,28 +610,29 @@ def factor_ws(ws: tuple) -> bool:
 def accel_ws(x: np.ndarray, u: np.ndarray, pk: tuple, ws: tuple, out: np.ndarray) -> None:
     """x_dot at (x, u) into out, from the terms :func:`assemble_ws`/:func:`factor_ws` left.
 
-    The workspace must hold the terms of this x; M zeta_dot = B u - bias is solved with
-    the Cholesky factor (LU if it failed, as for a non-finite state, which then raises).
+    The workspace must hold the terms of this x. B u - bias is summed link by link
+    (each thruster's wrench on its link, minus w_i) by the backward recursion of
+    :func:`bias_ws`, and M zeta_dot = B u - bias solved with the Cholesky factor (LU if
+    it failed, as for a non-finite state, which then raises).
     """
     n = pk[1].shape[0]
     nd = 6 + n
     thr_link, thr_wrench = pk[7], pk[8]
     p = thr_link.shape[0]
-    jac = ws[WS_JAC]
-    vecs = ws[WS_VECS]
-    bias, tau, rhs = vecs[0], vecs[1], vecs[2]
-    w = ws[WS_VEC6][1]
-    tau[:] = 0.0
+    wr = ws[WS_WRENCH]
+    ext = ws[WS_TMP]  # net link wrenches e_i - w_i (L, 6)
+    rhs = ws[WS_VECS][2]
+    for i in range(n + 1):
+        for s in range(6):
+            ext[i, s] = -wr[i, s]
     for j in range(p):
         link = thr_link[j]
         for s in range(6):
-            w[s] = thr_wrench[j, s] * u[j]
-        _add_jt_wrench(jac[link], w, tau, min(6 + link, nd))
+            ext[link, s] += thr_wrench[j, s] * u[j]
+    _chain_sum(pk[0], pk[1], ws[WS_ROTS], ext, ws[WS_F], rhs)
     for j in range(n):
-        tau[6 + j] += u[p + j]
+        rhs[6 + j] += u[p + j]
     kinematic_rates_into(x, n, ws[WS_QUAT], ws[WS_ROT3], out)
-    for i in range(nd):
-        rhs[i] = tau[i] - bias[i]
     if ws[WS_FLAGS][0] == 1:
         cho_solve_into(ws[WS_LOW], rhs, out[7 + n :])
     else:
@@ -525,7 +656,10 @@ def generalized_terms(x: np.ndarray, pk: tuple):
     """
     ws = make_workspace(pk)
     assemble_ws(x, pk, ws)
-    return ws[WS_M], ws[WS_VECS][0].copy(), ws[WS_JAC], ws[WS_ROTS]
+    jacobians_ws(pk, ws)
+    bias = np.empty(6 + pk[1].shape[0])
+    bias_ws(pk, ws, bias)
+    return ws[WS_M], bias, ws[WS_JAC], ws[WS_ROTS]
 
 
 @njit(**_JIT)

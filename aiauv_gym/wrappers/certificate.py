@@ -273,6 +273,7 @@ def brake_input(
     ws = dyn.make_workspace(pk)
     cws = _cert_workspace(pk)
     dyn.assemble_ws(x, pk, ws)
+    dyn.jacobians_ws(pk, ws)
     _actuation_ws(pk, ws, cws)
     u = np.empty(u_prev.shape[0])
     unclipped, energy = _brake_ws(x, pk, ws, cws, gain, u_prev, du_max, u_max, u)
@@ -474,6 +475,7 @@ def rollout(
                     return 3, lowest, step + 1
             dyn.assemble_ws(x, pk, ws)  # for the barriers, the brake and the next k1
             dyn.factor_ws(ws)
+            dyn.jacobians_ws(pk, ws)
             _barriers_ws(x, pk, ws, cws, ee_offset, centers, clearances, sigma_min, limits, vals)
             for i in range(nb):
                 gap = vals[i] - margins[i]
