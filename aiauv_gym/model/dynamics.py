@@ -343,7 +343,7 @@ WS_ROTS = 0  # joint rotations (n, 3, 3)
 WS_JAC = 1  # link body Jacobians (L, 6, 6+n) (jacobians_ws); J_0 = [I 0], zeros stay
 WS_TWIST = 2  # link twists (L, 6)
 WS_ACC = 3  # velocity-product accelerations dJ_i/dt zeta (L, 6)
-WS_REL = 4  # link rotations relative to the base (L, 3, 3)
+WS_REL = 4  # spare (L, 3, 3)
 WS_GAMMA = 5  # gravity direction in every link (L, 3)
 WS_VC = 6  # current velocity in every link (L, 3)
 WS_VEC6 = 7  # two 6-vector scratch rows (momentum, wrench)
@@ -508,6 +508,20 @@ def _chain_sum(
 
 
 @njit(**_JIT)
+def _world_vector_down_chain(
+    rots: np.ndarray, rb: np.ndarray, v: np.ndarray, out: np.ndarray
+) -> None:
+    """A world vector in every link frame (L, 3): v_0 = R_b^T v, v_{i+1} = R_i^T v_i."""
+    for r in range(3):
+        out[0, r] = rb[0, r] * v[0] + rb[1, r] * v[1] + rb[2, r] * v[2]
+    for i in range(rots.shape[0]):
+        rot = rots[i]
+        a0, a1, a2 = out[i, 0], out[i, 1], out[i, 2]
+        for r in range(3):
+            out[i + 1, r] = rot[0, r] * a0 + rot[1, r] * a1 + rot[2, r] * a2
+
+
+@njit(**_JIT)
 def assemble_ws(x: np.ndarray, pk: tuple, ws: tuple) -> None:
     """Rotations, twists, link bias wrenches and M at state x, into the workspace.
 
@@ -517,7 +531,7 @@ def assemble_ws(x: np.ndarray, pk: tuple, ws: tuple) -> None:
     non-zero) with relative velocities (module doc); at zero current the still-water
     arithmetic.
     """
-    rots, twist, acc, rel, gam, vc = ws[0], ws[2], ws[3], ws[4], ws[5], ws[6]
+    rots, twist, acc, gam, vc = ws[0], ws[2], ws[3], ws[5], ws[6]
     mom = ws[WS_VEC6][0]
     wr, quat, r3 = ws[WS_WRENCH], ws[WS_QUAT], ws[WS_ROT3]
     lengths, axes, mi, dlin, dquad, f_coef, m_coef = pk[0], pk[1], pk[2], pk[3], pk[4], pk[5], pk[6]
@@ -529,11 +543,11 @@ def assemble_ws(x: np.ndarray, pk: tuple, ws: tuple) -> None:
     zeta = x[7 + n :]
     kin.joint_rotations_into(axes, theta, rots)
     kin.link_twists_into(lengths, axes, rots, zeta, twist, acc)
-    kin.relative_rotations_into(rots, rel)
-    world_vector_in_links_into(rel, quat, GRAVITY_DIRECTION, r3, gam)
+    kin.quat_to_rot_into(quat, r3)
+    _world_vector_down_chain(rots, r3, GRAVITY_DIRECTION, gam)
     cur = pk[CURRENT]
     if cur[0] != 0.0 or cur[1] != 0.0 or cur[2] != 0.0:
-        world_vector_in_links_into(rel, quat, cur, r3, vc)
+        _world_vector_down_chain(rots, r3, cur, vc)
         ma = pk[ADDED_MASS]
         for i in range(n + 1):
             link_bias_wrench_current_into(
