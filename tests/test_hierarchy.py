@@ -255,6 +255,21 @@ def test_infeasible_first_level_softens_barriers():
     assert err.value.data["level"] == 0 and not err.value.data["softened"]
 
 
+def test_without_softening_an_infeasible_first_level_holds_the_input():
+    rng = np.random.default_rng(16)
+    levels, obj, u_prev = random_case(rng)
+    levels[0] = Level(
+        levels[0].clf_rows, list(levels[0].barrier_rows[:16]) + contradictory_rows(rng, "x")
+    )
+    for confirm in (True, False):
+        hqp = HierarchicalQP(
+            M, shapes_of(levels), U_MAX, DU_MAX, soften=False, confirm_infeasible=confirm
+        )
+        res = hqp.solve(levels, obj, u_prev)
+        assert res.rung == 3 and res.status == hq.STATUS_HELD
+        assert hqp._soft_qp is None  # the softened QP was never built
+
+
 def test_total_failure_holds_previous_input(monkeypatch):
     rng = np.random.default_rng(17)
     levels, obj, _ = random_case(rng)

@@ -106,6 +106,22 @@ def test_infeasible_problem_reports_status_without_nan(backend):
     assert solve_with_cvxpy(P, q, A, b).status == "infeasible"
 
 
+def test_daqp_infeasibility_taken_without_clarabel_only_when_asked():
+    # DAQP's false "infeasible" is still re-solved by default; with
+    # confirm_infeasible=False the caller takes DAQP's word (no Clarabel solve)
+    rng = np.random.default_rng(4)
+    pr = random_problem(rng)
+    trusting = DenseQP(M + N_CLF, N_CLF + N_BAR, "daqp", confirm_infeasible=False)
+    trusting._impl._model = _FailingModel()
+    res = trusting.solve(*pr)
+    assert not res.solved and res.backend == "daqp" and res.status == "infeasible"
+    P, q = np.eye(2), np.zeros(2)
+    A, b = np.array([[1.0, 0.0], [-1.0, 0.0]]), np.array([-1.0, -1.0])
+    for confirm, backend in ((True, "daqp->clarabel"), (False, "daqp")):
+        res = DenseQP(2, 2, "daqp", confirm_infeasible=confirm).solve(P, q, A, b, [-5, -5], [5, 5])
+        assert not res.solved and res.z is None and res.backend == backend
+
+
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_box_only_problem(backend):
     res = DenseQP(3, 0, backend).solve(np.eye(3), [-10.0, 0.0, 10.0], np.zeros((0, 3)), [], -1, 1)

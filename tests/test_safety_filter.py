@@ -1,3 +1,4 @@
+import copy
 import pickle
 
 import gymnasium as gym
@@ -71,6 +72,65 @@ def test_certificate_predicts_the_env_bit_for_bit():
         predicted = env.certifier.predict(x, info["safety"]["applied_input"])
         assert np.array_equal(predicted, base.state)
         assert np.array_equal(info["applied_input"], info["safety"]["applied_input"])
+
+
+def test_brake_continuation_is_the_fresh_rollout_bit_for_bit():
+    # the brake rung reuses the tail of the plan certified one step earlier: it must be
+    # exactly what rolling the brake out again gives (ok, steps, margin, plan)
+    env = make()
+    env.reset(seed=3)
+    base, cert, rng = env.unwrapped, env.certifier, np.random.default_rng(3)
+    reused = 0
+    for _ in range(60):
+        x, u_prev = base.state, base.last_input
+        cont = cert.continuation(x, u_prev)
+        if cont is not None:
+            fresh = copy.deepcopy(cert).certify(x, cert.brake(x, u_prev))
+            assert fresh.ok and cont.steps == fresh.steps
+            assert cont.min_barrier == fresh.min_barrier and cont.reason == fresh.reason
+            assert np.array_equal(cont.plan, fresh.plan)
+            assert np.array_equal(cont.period_margins, fresh.period_margins)
+            reused += 1
+        *_, info = env.step(rng.uniform(-1, 1, 15).astype(np.float32))
+        assert info["safety"]["certified"]
+    assert reused >= 10
+
+
+def test_brake_continuation_needs_the_predicted_state_bit_for_bit():
+    env = make()
+    env.reset(seed=1)
+    base, cert, rng = env.unwrapped, env.certifier, np.random.default_rng(1)
+    for _ in range(30):  # until the applied input's certificate outlasts its own period
+        *_, info = env.step(rng.uniform(-1, 1, 15).astype(np.float32))
+        if info["safety"]["certificate_steps"] >= 3:
+            break
+    x, u = base.state, cert.brake(base.state, base.last_input)
+    result = cert.certify(x, u)
+    assert result.ok and result.steps >= 2
+    x1 = result.next_state
+    assert np.array_equal(x1, cert.predict(x, u))
+    assert cert.continuation(x1, u) is not None
+    nudged = x1.copy()
+    nudged[0] = np.nextafter(nudged[0], np.inf)  # one ulp (a kick, noise, mismatch)
+    assert cert.continuation(nudged, u) is None
+    u_nudged = u.copy()
+    u_nudged[0] = np.nextafter(u_nudged[0], np.inf)
+    assert cert.continuation(x1, u_nudged) is None
+    assert cert.continuation(x1, u, cert.margins + 1e-3) is None
+    cert.set_obstacles(base.obstacles, base.obstacle_margin)  # obstacles (re)installed
+    assert cert.continuation(x1, u) is None
+
+
+def test_index_gradient_of_the_tail_bound_is_the_actuation_index_gradient():
+    from aiauv_gym.model.actuation import actuation_index
+    from aiauv_gym.wrappers.certificate import index_gradient
+
+    model = mk().unwrapped.model
+    rng = np.random.default_rng(0)
+    for theta in [rng.uniform(-1, 1, 8) for _ in range(5)] + [np.zeros(8)]:
+        ref = actuation_index(model, theta).gradient
+        got = index_gradient(model._pk, theta)
+        np.testing.assert_allclose(got, ref, rtol=1e-9, atol=1e-12 * max(1.0, np.abs(ref).max()))
 
 
 def test_certificate_barrier_values_are_the_envs():

@@ -204,7 +204,7 @@ def restoring_wrench(f_coef: float, m_coef: np.ndarray, gamma: np.ndarray) -> np
 def _add_restoring_wrench(
     f_coef: float, m_coef: np.ndarray, gamma: np.ndarray, out: np.ndarray
 ) -> None:
-    """out += :func:`restoring_wrench` (no allocation, same arithmetic)."""
+    """Add :func:`restoring_wrench` to ``out`` (no allocation, same arithmetic)."""
     out[0] += f_coef * gamma[0]
     out[1] += f_coef * gamma[1]
     out[2] += f_coef * gamma[2]
@@ -407,7 +407,7 @@ def make_workspace(pk: tuple):
 
 @njit(**_JIT)
 def _xt_apply(rot: np.ndarray, length: float, f: np.ndarray, out: np.ndarray) -> None:
-    """out = Ad^-1(A)^T f: a wrench in frame i+1 expressed in frame i (A = (rot, l e_x)).
+    """Write Ad^-1(A)^T f into out: a wrench in frame i+1 in frame i (A = (rot, l e_x)).
 
     The dual of :func:`aiauv_gym.model.kinematics._adinv_apply`:
     ``(R f, R tau + p x R f)`` with p = (l, 0, 0). ``out`` must not alias ``f``.
@@ -489,7 +489,7 @@ def mass_matrix_crba_into(
 def _chain_sum(
     lengths: np.ndarray, axes: np.ndarray, rots: np.ndarray, w: np.ndarray, vec: np.ndarray, out
 ) -> None:
-    """out = sum_i J_i^T w_i for link wrenches w (L, 6), by the backward recursion.
+    """Write sum_i J_i^T w_i for link wrenches w (L, 6) into out (backward recursion).
 
     F_n = w_n, F_i = w_i + X_i^T F_{i+1}; out[6+j] = a_j . F_{j+1}, out[:6] = F_0.
     ``vec`` (3, 6) is scratch.
@@ -569,7 +569,7 @@ def jacobians_ws(pk: tuple, ws: tuple) -> None:
 
 @njit(**_JIT)
 def bias_ws(pk: tuple, ws: tuple, out: np.ndarray) -> None:
-    """bias = C zeta + D zeta + g = sum_i J_i^T w_i into ``out`` (after :func:`assemble_ws`)."""
+    """The bias C zeta + D zeta + g = sum_i J_i^T w_i into ``out`` (after assemble_ws)."""
     _chain_sum(pk[0], pk[1], ws[WS_ROTS], ws[WS_WRENCH], ws[WS_F], out)
 
 
@@ -630,7 +630,6 @@ def accel_ws(x: np.ndarray, u: np.ndarray, pk: tuple, ws: tuple, out: np.ndarray
     it failed, as for a non-finite state, which then raises).
     """
     n = pk[1].shape[0]
-    nd = 6 + n
     thr_link, thr_wrench = pk[7], pk[8]
     p = thr_link.shape[0]
     wr = ws[WS_WRENCH]

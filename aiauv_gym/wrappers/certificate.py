@@ -46,7 +46,6 @@ from aiauv_gym.model import actuation as act
 from aiauv_gym.model import dynamics as dyn
 from aiauv_gym.model import integrators as integ
 from aiauv_gym.model import kinematics as kin
-from aiauv_gym.model.actuation import gram_determinant
 
 _JIT = {"cache": True, "nogil": True}
 
@@ -197,7 +196,9 @@ def barrier_values(
     """
     ws = dyn.make_workspace(pk)
     _kinematics_ws(x, pk, ws)
-    _barriers_ws(x, pk, ws, _cert_workspace(pk), ee_offset, centers, clearances, sigma_min, limits, out)
+    _barriers_ws(
+        x, pk, ws, _cert_workspace(pk), ee_offset, centers, clearances, sigma_min, limits, out
+    )
     return ws[dyn.WS_B]
 
 
@@ -311,7 +312,7 @@ def _inv_quad(low: np.ndarray, a: np.ndarray, y: np.ndarray) -> float:
 
 @njit(**_JIT)
 def index_gradient(pk: tuple, theta: np.ndarray) -> np.ndarray:
-    """d sigma_b / d theta (n,): Cholesky solves where G is regular, else the adjugate.
+    """Gradient d sigma_b / d theta (n,): Cholesky solves where G is regular, else adjugate.
 
     grad_j = sigma tr(G^-1 dG_j) = 2 sigma <G^-1 Bt, dBt_j> (``actuation`` module doc);
     near-singular G takes the adjugate form, valid for any G.
