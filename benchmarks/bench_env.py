@@ -2,7 +2,7 @@
 
 The filter is timed with random, small random (sigma 0.02) and zero actions; its
 certificate (the brake rollouts) is timed separately: rollouts per step and the
-time per rollout and per step.
+time per rollout and per step, and so is its projection QP (rows and solve).
 
 Run: ``python benchmarks/bench_env.py [--steps 2000] [--blocks 10] [--ocean]``. All are
 timed in one run, one process (one core): random actions for the raw env and the
@@ -77,6 +77,7 @@ def main() -> None:
     small = SafetyFilter(gym.make(ENV, action_mode="inputs").unwrapped)
     zero = SafetyFilter(gym.make(ENV, action_mode="inputs").unwrapped)
     cert_time = {"random": [0.0, 0], "small": [0.0, 0], "zero": [0.0, 0]}
+    proj_time = {"random": [0.0, 0], "small": [0.0, 0], "zero": [0.0, 0]}
     for key, f in (("random", filtered), ("small", small), ("zero", zero)):
         inner = f.certifier.certify
 
@@ -88,6 +89,16 @@ def main() -> None:
             return out
 
         f.certifier.certify = timed
+        project = f._project
+
+        def timed_projection(u_rl, u_prev, inner=project, acc=proj_time[key]):
+            t0 = time.perf_counter()
+            out = inner(u_rl, u_prev)
+            acc[0] += time.perf_counter() - t0
+            acc[1] += 1
+            return out
+
+        f._project = timed_projection
     ref_env = gym.make(ENV, action_mode="inputs").unwrapped
     task_env = gym.make(ENV, action_mode="task").unwrapped
     ref = ReferencePolicy(ref_env)
@@ -124,7 +135,7 @@ def main() -> None:
     for r in runners.values():
         r.block(50)  # warm-up (numba, solvers)
         r.rates.clear()
-    for acc in cert_time.values():
+    for acc in (*cert_time.values(), *proj_time.values()):
         acc[:] = [0.0, 0]
     per_block = max(args.steps // args.blocks, 1)
     for _ in range(args.blocks):
@@ -143,13 +154,17 @@ def main() -> None:
     for name, rate in results.items():
         if name not in still:
             print(f"| {name} | {rate:.0f} | {targets.get(name, '-')} | {rate / base:.2f} |")
-    print("\n| filter actions | rollouts per step | ms per rollout | certificate ms per step |")
-    print("|---|---|---|---|")
+    print(
+        "\n| filter actions | rollouts per step | ms per rollout | certificate ms per step "
+        "| projections per step | projection (QP + rows) ms per step |"
+    )
+    print("|---|---|---|---|---|---|")
     steps = args.blocks * per_block
     for key, (total, count) in cert_time.items():
+        p_total, p_count = proj_time[key]
         print(
             f"| {key} | {count / steps:.2f} | {1e3 * total / max(count, 1):.3f} | "
-            f"{1e3 * total / steps:.3f} |"
+            f"{1e3 * total / steps:.3f} | {p_count / steps:.2f} | {1e3 * p_total / steps:.3f} |"
         )
     if still:
         print("\n| configuration | steps/s | still-water configuration | ratio |")
