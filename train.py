@@ -266,6 +266,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--no-reference", action="store_true", help="skip the reference controller")
     p.add_argument("--quick", action="store_true", help="CI smoke run (seconds)")
     p.add_argument("--no-progress", action="store_true")
+    p.add_argument(
+        "--torch-threads",
+        type=int,
+        default=1,
+        help="torch CPU threads (1: fastest for these small nets, docs/benchmarks.md)",
+    )
     p.add_argument("--out", type=Path, default=None)
     args = p.parse_args(argv)
     if args.quick:
@@ -289,6 +295,9 @@ def make_vec_env(args: argparse.Namespace, n_envs: int):
 def main(argv: list[str] | None = None) -> Path:
     """Train, evaluate, write ``summary.json``; returns the output folder."""
     args = parse_args(argv)
+    # small MLPs beside subprocess envs: one torch thread is faster than two that
+    # fight the envs for the cores (SAC 116 vs 32 steps/s here, docs/benchmarks.md)
+    torch.set_num_threads(max(1, args.torch_threads))
     hp_file = args.hyperparams or ROOT / "hyperparams" / f"{args.algo}.yml"
     hp = load_hyperparams(hp_file, args.env_id)
     timesteps = int(args.timesteps or hp.get("n_timesteps", 300_000))

@@ -1,5 +1,5 @@
-"""Baselines: the QP controllers, a random and a zero policy, with SB3's predict()."""
+"""Baselines: the QP controllers, a random, a zero and a linear task-mode policy (SB3 API)."""
 
-from baselines.policies import KINDS, RandomPolicy, ReferencePolicy, ZeroPolicy
+from baselines.policies import KINDS, LinearTaskPolicy, RandomPolicy, ReferencePolicy, ZeroPolicy
 
-__all__ = ["KINDS", "RandomPolicy", "ReferencePolicy", "ZeroPolicy"]
+__all__ = ["KINDS", "LinearTaskPolicy", "RandomPolicy", "ReferencePolicy", "ZeroPolicy"]

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from baselines.policies import ReferencePolicy
+from baselines.policies import LinearTaskPolicy, ReferencePolicy
 from baselines.rollouts import build_env, evaluate_model, load_run, rollout
 
 COLUMNS = (
@@ -38,20 +38,6 @@ COLUMNS = (
     "cost_per_episode",
     "intervention_rate",
 )
-
-
-def linear_task_policy(env):
-    """``a = clip(-10 (ee_position_error, ee_attitude_error))``, base-frame errors."""
-    slices, start = {}, 0
-    for name, size in env.unwrapped.observation_structure.items():
-        slices[name] = slice(start, start + size)
-        start += size
-
-    def act(obs, start):
-        err = np.concatenate([obs[slices["ee_position_error"]], obs[slices["ee_attitude_error"]]])
-        return np.clip(-10.0 * err, -1.0, 1.0).astype(np.float32)
-
-    return act
 
 
 def _row(name: str, mode: str, safe: bool, res: dict) -> dict:
@@ -99,7 +85,8 @@ def main(argv: list[str] | None = None) -> list[dict]:
             "random": lambda obs, start, d=dim, g=rng: g.uniform(-1, 1, d).astype(np.float32),
         }
         if mode == "task":
-            pols["linear"] = linear_task_policy(env)
+            linear = LinearTaskPolicy(env)
+            pols["linear"] = lambda obs, start, p=linear: p.predict(obs)[0]
         for name, act in pols.items():
             if name not in args.skip:
                 rows.append(_row(name, mode, safe, rollout(env, act, seeds)))

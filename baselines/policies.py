@@ -166,6 +166,40 @@ class ZeroPolicy:
         return np.zeros(shape, np.float32), state
 
 
+class LinearTaskPolicy:
+    """``a = clip(-gain (ee_position_error, ee_attitude_error), -1, 1)``: task mode only.
+
+    The fixed baseline of the ``"task"`` action mode: the errors are observed in the
+    base frame and the action moves the end-effector set-point in the base frame by
+    ``task_position_step * a[:3]`` (0.1 m) and ``task_attitude_step * a[3:]``, so
+    ``gain = 1 / task_position_step`` commands the target itself once it is within
+    one step (and a full step towards it before).
+
+    Args:
+        env: A task-mode AIAUV env (or a wrapper of one): its observation layout.
+        gain: The feedback gain [1/m] on both errors.
+    """
+
+    def __init__(self, env: Any, gain: float = 10.0):
+        base = env.unwrapped
+        if getattr(base, "action_mode", "task") != "task":
+            raise ConfigurationError(
+                f"LinearTaskPolicy needs action_mode='task', the env has {base.action_mode!r}"
+            )
+        sl, start = {}, 0
+        for name, size in base.observation_structure.items():
+            sl[name] = slice(start, start + size)
+            start += size
+        self._pos, self._att = sl["ee_position_error"], sl["ee_attitude_error"]
+        self.gain = float(gain)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        """The action(s) of the observation (batch), SB3's ``predict`` signature."""
+        obs = np.asarray(observation, dtype=np.float64)
+        err = np.concatenate([obs[..., self._pos], obs[..., self._att]], axis=-1)
+        return np.clip(-self.gain * err, -1.0, 1.0).astype(np.float32), state
+
+
 def _unwrapped(env: Any) -> Any:
     """The base AIAUV env of an env, a wrapper or a VecEnv (its first env)."""
     if hasattr(env, "unwrapped") and hasattr(env.unwrapped, "observation_structure"):

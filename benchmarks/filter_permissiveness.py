@@ -1,9 +1,18 @@
 """How much does the safety filter change safe behaviour? (minimal intervention)
 
-For the reference QP controller, small random actions (sigma = 0.02 of the range) and
-full random actions, on the same seeded episodes with and without the filter:
-success, return, intervention rate (a step whose input changes by more than 1e-3 of
-the input limit), mean relative correction and the rungs used.
+On the same seeded episodes with and without the filter: success, return,
+intervention rate (a step whose input changes by more than 1e-3 of the input limit),
+mean relative correction, the rungs used, and two step indices per episode: the
+first step the filter corrected and (unfiltered) the first violating step.
+
+Policies, by action mode:
+
+* ``"inputs"`` mode: ``reference`` (the hierarchical QP controller), ``small_random``
+  (Gaussian, sigma = 0.02 of the range: 1 N, 1 N m) and ``random`` (uniform);
+* ``"task"`` mode (the env's default; the action is an end-effector set-point offset
+  tracked by the CLF-ECBF QP): ``task_linear`` (``a = -10 error``,
+  :class:`baselines.LinearTaskPolicy`), ``task_small_random`` (sigma = 0.02 of the
+  range: 2 mm set-point offsets) and ``task_random`` (uniform).
 
     python benchmarks/filter_permissiveness.py --seeds 10 --steps 600
 """
@@ -21,34 +30,65 @@ from tqdm import tqdm
 
 import aiauv_gym  # noqa: F401  (registers the ids)
 from aiauv_gym.wrappers import SafetyFilter
-from baselines import ReferencePolicy
+from baselines import LinearTaskPolicy, ReferencePolicy
+
+POLICIES = (
+    "reference",
+    "small_random",
+    "random",
+    "task_linear",
+    "task_small_random",
+    "task_random",
+)
 
 
 def run(env_id: str, policy: str, filtered: bool, mode: str, seed: int, steps: int) -> dict:
-    env = gym.make(env_id, action_mode="inputs", max_episode_steps=steps)
+    task = policy.startswith("task_")
+    env = gym.make(env_id, action_mode="task" if task else "inputs", max_episode_steps=steps)
     if filtered:
         env = SafetyFilter(env, mode=mode)
     ref = ReferencePolicy(env, "hierarchical") if policy == "reference" else None
+    linear = LinearTaskPolicy(env) if policy == "task_linear" else None
+    dim = env.action_space.shape[0]
     rng = np.random.default_rng(1000 + seed)
     obs, info = env.reset(seed=seed)
     total, success, lowest = 0.0, False, np.inf
-    for _ in range(steps):
+    first_correction = first_violation = None
+    for k in range(steps):
         if ref is not None:
             action, _ = ref.predict(obs, deterministic=True)
-        elif policy == "small_random":
-            action = np.clip(rng.normal(0.0, 0.02, 15), -1, 1)
+        elif linear is not None:
+            action, _ = linear.predict(obs)
+        elif policy.endswith("small_random"):
+            action = np.clip(rng.normal(0.0, 0.02, dim), -1, 1)
         else:
-            action = rng.uniform(-1.0, 1.0, 15)
+            action = rng.uniform(-1.0, 1.0, dim)
         obs, reward, term, trunc, info = env.step(np.asarray(action, np.float32))
         total += float(reward)
         success = bool(info["is_success"])
         lowest = min(lowest, info["min_barrier"])
+        if first_violation is None and info["min_barrier"] < 0.0:
+            first_violation = k
+        if filtered and first_correction is None and info["safety"]["intervened"]:
+            first_correction = k
         if term or trunc:
             break
-    out = {"return": total, "success": success, "min_barrier": lowest}
+    out = {
+        "return": total,
+        "success": success,
+        "min_barrier": lowest,
+        "first_correction": first_correction,
+        "first_violation": first_violation,
+    }
     if filtered:
         out.update(info["safety_episode"])
     return out
+
+
+def _median_step(rows: list[dict], key: str) -> dict:
+    """Median over the episodes where it happened, and in how many it did."""
+    hits = [r[key] for r in rows if r[key] is not None]
+    return {"median": float(np.median(hits)) if hits else None, "episodes": len(hits)}
 
 
 def main() -> None:
@@ -57,7 +97,7 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=10)
     parser.add_argument("--steps", type=int, default=600)
     parser.add_argument("--mode", default="single")
-    parser.add_argument("--policies", nargs="*", default=["reference", "small_random", "random"])
+    parser.add_argument("--policies", nargs="*", default=list(POLICIES), choices=POLICIES)
     parser.add_argument("--out", type=Path, default=Path("runs/permissiveness.json"))
     args = parser.parse_args()
     results = {}
@@ -72,6 +112,8 @@ def main() -> None:
                 "success_rate": float(np.mean([r["success"] for r in rows])),
                 "mean_return": float(np.mean([r["return"] for r in rows])),
                 "min_barrier": float(min(r["min_barrier"] for r in rows)),
+                "action_mode": "task" if policy.startswith("task_") else "inputs",
+                "first_violation": _median_step(rows, "first_violation"),
             }
             if filtered:
                 steps = sum(r["steps"] for r in rows)
@@ -79,6 +121,7 @@ def main() -> None:
                 agg["mean_relative_correction"] = float(
                     np.mean([r["mean_relative_correction"] for r in rows])
                 )
+                agg["first_correction"] = _median_step(rows, "first_correction")
                 agg["uncertified_steps"] = sum(r["uncertified_steps"] for r in rows)
                 rungs: dict[str, int] = {}
                 for r in rows:

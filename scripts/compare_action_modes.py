@@ -21,6 +21,7 @@ import numpy as np
 
 from aiauv_gym.registration import register_envs
 from aiauv_gym.wrappers import SafetyFilter
+from baselines.policies import LinearTaskPolicy
 
 register_envs()
 ENV = "aiauv_gym/AIAUVReach-v1"
@@ -33,17 +34,6 @@ def obs_slices(env: gym.Env) -> dict[str, slice]:
         out[name] = slice(start, start + size)
         start += size
     return out
-
-
-def linear_policy(env: gym.Env):
-    """``a = clip(-gain * (position error, attitude error))``, the task-mode baseline."""
-    sl = obs_slices(env)
-
-    def act(obs, rng):
-        err = np.concatenate([obs[sl["ee_position_error"]], obs[sl["ee_attitude_error"]]])
-        return np.clip(-10.0 * err, -1.0, 1.0).astype(np.float32)
-
-    return act
 
 
 def make(mode: str, safe: bool, steps: int) -> gym.Env:
@@ -107,7 +97,8 @@ def main() -> None:
                 "random": lambda obs, rng, d=dim: rng.uniform(-1, 1, d).astype(np.float32),
             }
             if mode == "task":
-                pols["linear -10 err"] = linear_policy(env)
+                linear = LinearTaskPolicy(env)
+                pols["linear -10 err"] = lambda obs, rng, p=linear: p.predict(obs)[0]
             for name, act in pols.items():
                 m = run(env, act, seeds)
                 print(

@@ -81,24 +81,41 @@ def falsify_table(data: dict) -> str:
     return "\n".join(lines)
 
 
+def _first(stat: dict | None, of: int) -> str:
+    """``median step (episodes/of)`` of a first-event statistic, or ``never``."""
+    if not stat or stat["median"] is None:
+        return "never"
+    return f"{stat['median']:.0f} ({stat['episodes']}/{of})"
+
+
+def _num(agg: dict, key: str, digits: int) -> str:
+    """A filtered row's statistic; ``-`` where the row has none (unfiltered)."""
+    return f"{agg[key]:.{digits}f}" if key in agg else "-"
+
+
 def permissiveness_table(data: dict) -> str:
     """Markdown table of a permissiveness run."""
     meta, res = data["meta"], data["results"]
+    n = meta["seeds"]
     lines = [
-        f"{meta['env']}, {meta['seeds']} seeded episodes of {meta['steps']} steps, "
-        f"filter mode `{meta['mode']}`:",
+        f"{meta['env']}, {n} seeded episodes of {meta['steps']} steps, "
+        f"filter mode `{meta['mode']}`; *first* = median step of the first violation "
+        "(unfiltered rows) or of the first correction (filtered rows), in how many "
+        "episodes it happened:",
         "",
-        "| policy | filter | success | mean return | min barrier | intervention rate | "
-        "mean relative correction | uncertified steps | rungs |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| action mode | policy | filter | success | mean return | min barrier | "
+        "intervention rate | mean relative correction | first | uncertified steps | rungs |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for key, agg in res.items():
         policy, filt = key.split("|")
         rungs = ", ".join(f"{k} {v}" for k, v in agg.get("rung_counts", {}).items() if v)
+        first = agg.get("first_correction") if filt == "filter" else agg.get("first_violation")
         lines.append(
-            f"| {policy} | {filt} | {agg['success_rate']:.2f} | {agg['mean_return']:.1f} | "
-            f"{fmt(agg['min_barrier'])} | {agg.get('intervention_rate', 0.0):.3f} | "
-            f"{agg.get('mean_relative_correction', 0.0):.4f} | "
+            f"| {agg.get('action_mode', 'inputs')} | {policy.removeprefix('task_')} | {filt} | "
+            f"{agg['success_rate']:.2f} | {agg['mean_return']:.1f} | "
+            f"{fmt(agg['min_barrier'])} | {_num(agg, 'intervention_rate', 3)} | "
+            f"{_num(agg, 'mean_relative_correction', 4)} | {_first(first, n)} | "
             f"{agg.get('uncertified_steps', '-')} | {rungs or '-'} |"
         )
     return "\n".join(lines)

@@ -14,6 +14,7 @@ from aiauv_gym.errors import ConfigurationError, InputShapeError, NonFiniteError
 from aiauv_gym.model.rotations import quat_multiply
 from aiauv_gym.registration import ENV_IDS, register_envs
 from aiauv_gym.wrappers import SafetyFilter
+from baselines import LinearTaskPolicy
 
 register_envs()
 IDS = list(ENV_IDS)
@@ -147,17 +148,6 @@ def _slices(env):
     return out
 
 
-def _linear_task_policy(env):
-    """a = -10 (position error, attitude error), both in the base frame."""
-    sl = _slices(env)
-
-    def act(obs):
-        err = np.concatenate([obs[sl["ee_position_error"]], obs[sl["ee_attitude_error"]]])
-        return np.clip(-10.0 * err, -1, 1).astype(np.float32)
-
-    return act
-
-
 @pytest.mark.parametrize("mode", ACTION_MODES)
 def test_check_env_under_the_safety_filter(mode):
     env = SafetyFilter(gym.make(REACH, action_mode=mode))
@@ -222,7 +212,11 @@ def test_inputs_mode_is_clipped_by_the_rate_bound():
 
 def test_task_mode_linear_policy_reaches_the_target_safely():
     env = gym.make(REACH, action_mode="task")
-    act = _linear_task_policy(env)
+    policy = LinearTaskPolicy(env)
+
+    def act(obs):
+        return policy.predict(obs)[0]
+
     obs, _ = env.reset(seed=1000)
     terms, costs, success_steps = {}, 0.0, 0
     for _ in range(600):

@@ -164,6 +164,39 @@ def test_small_random_actions_violate_without_the_filter():
     assert lowest < 0
 
 
+def test_first_correction_of_small_random_inputs_comes_just_before_the_violation():
+    # the same action sequence unfiltered and filtered: identical until the filter's
+    # first correction, which must come before the unfiltered violation (safety) and
+    # not long before it (minimal intervention: at most 1 s of warning here)
+    for seed in (0, 1):
+        first = {}
+        for filtered in (False, True):
+            env = make() if filtered else mk(REACH)
+            rng = np.random.default_rng(100 + seed)
+            env.reset(seed=seed)
+            for k in range(150):
+                a = np.clip(rng.normal(0, 0.02, 15), -1, 1).astype(np.float32)
+                *_, term, _, info = env.step(a)
+                hit = info["safety"]["intervened"] if filtered else info["min_barrier"] < 0
+                if hit:
+                    first[filtered] = k
+                    break
+                assert not term
+        assert set(first) == {False, True}, first
+        assert first[False] - 10 <= first[True] <= first[False], first
+
+
+def test_small_random_task_actions_pass_unchanged():
+    # the default action mode: sigma = 0.02 of the range is a 2 mm set-point offset
+    env = SafetyFilter(mk(REACH, action_mode="task"))
+    rng = np.random.default_rng(0)
+    for seed in range(2):
+        env.reset(seed=seed)
+        for _ in range(60):
+            *_, info = env.step(np.clip(rng.normal(0, 0.02, 6), -1, 1).astype(np.float32))
+            assert not info["safety"]["intervened"] and info["safety"]["source"] == "nominal"
+
+
 def test_reference_controller_through_the_filter_succeeds_as_without():
     from baselines import ReferencePolicy
 
