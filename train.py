@@ -59,7 +59,7 @@ from baselines.rollouts import build_env, evaluate_model, rollout
 register_envs()
 ROOT = Path(__file__).resolve().parent
 ALGOS = {"ppo": PPO, "ppo_lag": PPO, "sac": SAC}
-ZOO_ONLY = ("n_envs", "n_timesteps", "policy", "normalize")
+ZOO_ONLY = ("n_envs", "n_timesteps", "policy", "normalize", "env_kwargs")
 LAGRANGIAN_KEYS = ("cost_limit", "lagrangian_lr", "lagrangian_init")
 QUICK = {"n_steps": 128, "batch_size": 64, "n_epochs": 2, "learning_starts": 100}
 
@@ -90,6 +90,16 @@ def algo_kwargs(hp: dict[str, Any]) -> dict[str, Any]:
             start = float(value[4:])
             out[key] = lambda progress, s=start: progress * s
     return out
+
+
+def env_kwargs_of(hp: dict[str, Any]) -> dict[str, Any]:
+    """``gym.make`` kwargs of the entry's ``env_kwargs`` (a dict or an RL Zoo string)."""
+    value = hp.get("env_kwargs") or {}
+    if isinstance(value, str):
+        value = _zoo_value(value)
+    if not isinstance(value, dict):
+        raise ConfigurationError(f"env_kwargs must be a mapping, got {value!r}")
+    return dict(value)
 
 
 def normalize_kwargs(hp: dict[str, Any]) -> dict[str, Any] | None:
@@ -222,7 +232,8 @@ def evaluate_reference(args: argparse.Namespace, seeds: list[int]) -> dict[str, 
     from baselines.policies import ReferencePolicy
 
     kwargs = {**args.env_kwargs, "action_mode": "inputs"}
-    kwargs.pop("task_barriers", None)
+    for key in ("task_barriers", "observation_blocks", "task_leash"):
+        kwargs.pop(key, None)  # the task interface's, not the reference controller's
     env = build_env(args.env_id, kwargs, False, 0.0, args.episode_steps)
     policy = ReferencePolicy(env, "hierarchical")
     return rollout(env, lambda obs, start: policy.act(obs, 0, start), seeds)
@@ -300,6 +311,8 @@ def main(argv: list[str] | None = None) -> Path:
     torch.set_num_threads(max(1, args.torch_threads))
     hp_file = args.hyperparams or ROOT / "hyperparams" / f"{args.algo}.yml"
     hp = load_hyperparams(hp_file, args.env_id)
+    # the yml's env_kwargs (the recommended interface), overridden key by key by the CLI's
+    args.env_kwargs = {**env_kwargs_of(hp), **args.env_kwargs}
     timesteps = int(args.timesteps or hp.get("n_timesteps", 300_000))
     n_envs = int(args.n_envs or hp.get("n_envs", 1))
     tag = f"{args.algo}_{'filter' if args.filter else 'nofilter'}_s{args.seed}"

@@ -84,7 +84,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
             "zero": lambda obs, start, d=dim: np.zeros(d, np.float32),
             "random": lambda obs, start, d=dim, g=rng: g.uniform(-1, 1, d).astype(np.float32),
         }
-        if mode == "task":
+        if mode in ("task", "task_rates"):
             linear = LinearTaskPolicy(env)
             pols["linear"] = lambda obs, start, p=linear: p.predict(obs)[0]
         for name, act in pols.items():

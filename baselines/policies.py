@@ -167,38 +167,49 @@ class ZeroPolicy:
 
 
 class LinearTaskPolicy:
-    """``a = clip(-gain (ee_position_error, ee_attitude_error), -1, 1)``: task mode only.
+    """``a = clip(-gain * error, -1, 1)``: the fixed baseline of the task action modes.
 
-    The fixed baseline of the ``"task"`` action mode: the errors are observed in the
-    base frame and the action moves the end-effector set-point in the base frame by
-    ``task_position_step * a[:3]`` (0.1 m) and ``task_attitude_step * a[3:]``, so
-    ``gain = 1 / task_position_step`` commands the target itself once it is within
-    one step (and a full step towards it before).
+    * ``"task"``: the error is ``(ee_position_error, ee_attitude_error)`` and the
+      action moves the set-point from the end-effector by ``task_position_step * a``;
+    * ``"task_rates"``: the error is ``(setpoint_position_error,
+      setpoint_attitude_error)`` and the action moves the persistent set-point by
+      ``task_position_step * a`` per step.
+
+    The errors are observed in the base frame and the action acts in the base frame,
+    so the default ``gain = 1 / task_position_step`` (10 and 100 1/m) commands the
+    target itself once it is within one step, and a full step towards it before.
 
     Args:
-        env: A task-mode AIAUV env (or a wrapper of one): its observation layout.
-        gain: The feedback gain [1/m] on both errors.
+        env: A task-mode AIAUV env (or a wrapper of one), its observation with the
+            error blocks above.
+        gain: The feedback gain on both errors (default ``1 / task_position_step``).
     """
 
-    def __init__(self, env: Any, gain: float = 10.0):
+    def __init__(self, env: Any, gain: float | None = None):
         base = env.unwrapped
-        if getattr(base, "action_mode", "task") != "task":
+        mode = getattr(base, "action_mode", None)
+        if mode not in ("task", "task_rates"):
             raise ConfigurationError(
-                f"LinearTaskPolicy needs action_mode='task', the env has {base.action_mode!r}"
+                f"LinearTaskPolicy needs action_mode 'task' or 'task_rates', the env has {mode!r}"
             )
+        prefix = "ee" if mode == "task" else "setpoint"
+        names = (f"{prefix}_position_error", f"{prefix}_attitude_error")
         sl, start = {}, 0
         for name, size in base.observation_structure.items():
             sl[name] = slice(start, start + size)
             start += size
-        self._pos, self._att = sl["ee_position_error"], sl["ee_attitude_error"]
-        self.gain = float(gain)
+        missing = [n for n in names if n not in sl]
+        if missing:
+            raise ConfigurationError(f"LinearTaskPolicy needs the observation blocks {missing}")
+        self._pos, self._att = sl[names[0]], sl[names[1]]
+        step = base._actions.position_step
+        self.gain = float(1.0 / step if gain is None else gain)
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
         """The action(s) of the observation (batch), SB3's ``predict`` signature."""
         obs = np.asarray(observation, dtype=np.float64)
         err = np.concatenate([obs[..., self._pos], obs[..., self._att]], axis=-1)
         return np.clip(-self.gain * err, -1.0, 1.0).astype(np.float32), state
-
 
 def _unwrapped(env: Any) -> Any:
     """The base AIAUV env of an env, a wrapper or a VecEnv (its first env)."""

@@ -49,7 +49,7 @@ def build_env(
     if max_steps is not None:
         kwargs["max_episode_steps"] = max_steps
     mode = kwargs.get("action_mode", _default_action_mode(env_id))
-    if mode == "task":
+    if mode in ("task", "task_rates"):
         kwargs["task_barriers"] = safe
         kwargs.setdefault("correction_penalty", correction_penalty)
         env = gym.make(env_id, **kwargs)

@@ -4,6 +4,9 @@
 # train.py adds the safety filter (--filter) for the input modes; in task mode the QP's
 # barriers are the filter (--no-filter turns them off, env kwarg task_barriers=False).
 aiauv_gym/AIAUVReach-v1: &reach
+  # the interface PPO learns with (docs/results.md): the action moves a persistent
+  # end-effector set-point; the observation keeps the task's error blocks only
+  env_kwargs: "dict(action_mode='task_rates', observation_blocks=['ee_position_error', 'ee_attitude_error', 'setpoint_position_error', 'setpoint_attitude_error'])"
   n_envs: 4
   n_timesteps: !!float 3e5
   policy: 'MlpPolicy'

@@ -2,6 +2,9 @@
 # multiplier's: cost_limit (violating steps per episode), lagrangian_lr, lagrangian_init.
 # rl_zoo3 has no PPO-Lagrangian; train.py --algo ppo_lag reads this file.
 aiauv_gym/AIAUVReach-v1: &reach
+  # the interface PPO learns with (docs/results.md): the action moves a persistent
+  # end-effector set-point; the observation keeps the task's error blocks only
+  env_kwargs: "dict(action_mode='task_rates', observation_blocks=['ee_position_error', 'ee_attitude_error', 'setpoint_position_error', 'setpoint_attitude_error'])"
   n_envs: 4
   n_timesteps: !!float 3e5
   policy: 'MlpPolicy'

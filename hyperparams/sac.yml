@@ -1,5 +1,8 @@
 # SAC on the AIAUV envs, RL Zoo format (see ppo.yml for the action mode and the filter).
 aiauv_gym/AIAUVReach-v1: &reach
+  # the interface PPO learns with (docs/results.md): the action moves a persistent
+  # end-effector set-point; the observation keeps the task's error blocks only
+  env_kwargs: "dict(action_mode='task_rates', observation_blocks=['ee_position_error', 'ee_attitude_error', 'setpoint_position_error', 'setpoint_attitude_error'])"
   n_envs: 2
   n_timesteps: !!float 3e5
   policy: 'MlpPolicy'

@@ -325,6 +325,65 @@ def test_progress_term_telescopes_and_tracking_terms_are_bounded():
     assert total == pytest.approx(base._potential() - phi0, abs=1e-9)
 
 
+def test_task_rates_setpoint_persists_moves_by_the_rate_and_stays_on_the_leash():
+    env = gym.make(REACH, action_mode="task_rates")
+    base = env.unwrapped
+    env.reset(seed=2)
+    p0 = base.context.ee_position.copy()
+    *_, info = env.step(np.zeros(6, np.float32))
+    assert np.allclose(info["task"]["setpoint_position"], p0, atol=1e-12)  # a = 0 holds it
+    step = base._actions.position_step
+    a = np.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.0], np.float32)
+    before = info["task"]["setpoint_position"]
+    r_b = base.feedback_context.base_rotation
+    *_, info = env.step(a)
+    assert np.allclose(info["task"]["setpoint_position"] - before, step * r_b[:, 0], atol=1e-12)
+    leash = base._actions.leash[0]
+    for _ in range(60):
+        *_, info = env.step(a)
+        ee = base.feedback_context.ee_position  # the leash holds at the step's start
+        gap = np.linalg.norm(info["task"]["setpoint_position"] - ee)
+        assert gap <= leash + 0.05  # the EE moved during the step, by less than 5 cm
+    # the end-effector followed: the set-point went farther than the leash alone allows
+    assert np.linalg.norm(info["task"]["setpoint_position"] - p0) > 1.5 * leash
+
+
+def test_observation_blocks_select_the_named_entries_of_the_full_observation():
+    names = ["ee_position_error", "setpoint_attitude_error", "joint_angles"]
+    full = gym.make(REACH, action_mode="task_rates")
+    part = gym.make(REACH, action_mode="task_rates", observation_blocks=names)
+    structure = full.unwrapped.observation_structure
+    assert list(part.unwrapped.observation_structure) == [n for n in structure if n in names]
+    index, start = [], 0
+    for name, size in structure.items():
+        if name in names:
+            index.extend(range(start, start + size))
+        start += size
+    o_full, _ = full.reset(seed=5)
+    o_part, _ = part.reset(seed=5)
+    assert part.observation_space.shape == (len(index),)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        assert np.array_equal(o_part, o_full[index])
+        a = rng.uniform(-1, 1, 6).astype(np.float32)
+        o_full, *_ = full.step(a)
+        o_part, *_ = part.step(a)
+    with pytest.raises(ConfigurationError, match="setpoint_position_error"):
+        gym.make(REACH, action_mode="task", observation_blocks=["setpoint_position_error"])
+
+
+def test_task_rates_linear_policy_reaches_the_target_safely():
+    env = gym.make(REACH, action_mode="task_rates")
+    policy = LinearTaskPolicy(env)
+    obs, _ = env.reset(seed=1000)
+    cost = 0.0
+    for _ in range(600):
+        obs, r, term, trunc, info = env.step(policy.predict(obs)[0])
+        assert not term
+        cost += info["cost"]
+    assert info["is_success"] and cost == 0.0
+
+
 def test_bad_action_mode_and_task_kwargs_raise():
     with pytest.raises(ConfigurationError):
         gym.make(REACH, action_mode="torques")

@@ -28,6 +28,18 @@ input the env applies, inside the env's input and rate box
   same QP without barriers gives the nominal input, and
   ``info["safety"]["correction_norm"] = ||u - u_nom||`` reports how far the
   barriers made it depart from the command.
+* ``"task_rates"``: ``Box(-1, 1, (6,))``, the *rate* of a persistent end-effector
+  set-point: ``a[:3]`` moves it by ``R_b (s_p a[:3])`` per step (``s_p`` 0.01 m, so at
+  most 0.1 m/s per axis) and ``a[3:]`` turns it by ``R_b (s_a a[3:])`` (``s_a`` 0.02
+  rad), ``a = 0`` holds it; a leash keeps it within ``task_leash`` (0.1 m, 0.2 rad) of
+  the end-effector, so it never runs away from a vehicle that cannot follow. The same
+  QP as ``"task"`` tracks it. The observation gains two blocks,
+  ``setpoint_position_error`` and ``setpoint_attitude_error`` (set-point minus target,
+  base frame), so ``a = -k (setpoint error)`` solves the task. Why it exists: an
+  action here acts at once and lasts (it moves the set-point), while a ``"task"``
+  action is re-anchored at the end-effector every step and white exploration noise
+  on it averages out into a random walk; PPO learns in this mode and not in
+  ``"task"`` (``docs/results.md``).
 """
 
 from __future__ import annotations
@@ -43,7 +55,7 @@ from aiauv_gym.control.controller import ThesisGains, hierarchical_controller, t
 from aiauv_gym.errors import ConfigurationError, InputShapeError, NonFiniteError
 from aiauv_gym.model.rotations import quat_multiply, rot_to_quat
 
-ACTION_MODES = ("inputs", "input_rates", "task")
+ACTION_MODES = ("inputs", "input_rates", "task", "task_rates")
 
 TASK_JOINT_GAINS = (1.0, 2.0)
 """ECBF gains (k_0, k_1) of the task QP's joint-limit rows (poles -1, -1)."""
@@ -111,6 +123,14 @@ class ActionInterface:
     def info(self) -> dict[str, Any]:
         """Extra ``info`` entries of the last :meth:`scale`."""
         return {}
+
+    def observation_blocks(self) -> dict[str, int]:
+        """Observation blocks the interface adds (name -> length), after the env's."""
+        return {}
+
+    def observation(self, ctx: Any) -> np.ndarray:
+        """The entries of :meth:`observation_blocks` at the context ``ctx``."""
+        return np.zeros(0)
 
 
 class InputRateAction(ActionInterface):
@@ -280,18 +300,120 @@ class TaskAction(ActionInterface):
         return (self._last.get("correction_norm", 0.0) / self.env.input_limit) ** 2
 
 
+def _rotation_vector(q: np.ndarray) -> np.ndarray:
+    """Rotation vector [rad] of a unit quaternion (eta, eps), angle in [0, pi]."""
+    if q[0] < 0.0:
+        q = -q
+    s = math.sqrt(float(q[1:] @ q[1:]))
+    if s < 1e-12:
+        return 2.0 * q[1:]
+    return (2.0 * math.atan2(s, q[0]) / s) * q[1:]
+
+
+def _conjugate(q: np.ndarray) -> np.ndarray:
+    return np.array([q[0], -q[1], -q[2], -q[3]])
+
+
+class TaskRateAction(TaskAction):
+    """``"task_rates"``: the action moves a persistent end-effector set-point.
+
+    Args:
+        env: The env.
+        position_step: Set-point move per step at ``a = +-1``, per axis [m].
+        attitude_step: Set-point turn per step at ``a = +-1``, per axis [rad].
+        barriers: Hold the env's barriers in the QP (it is then the safety filter).
+        leash: Largest distance [m] and angle [rad] of the set-point from the
+            end-effector's current pose.
+    """
+
+    mode = "task_rates"
+
+    def __init__(
+        self,
+        env: Any,
+        position_step: float,
+        attitude_step: float,
+        barriers: bool,
+        leash: tuple[float, float] = (0.1, 0.2),
+    ) -> None:
+        super().__init__(env, position_step, attitude_step, barriers)
+        leash = tuple(float(v) for v in leash)
+        if len(leash) != 2 or not all(v > 0 and math.isfinite(v) for v in leash):
+            raise ConfigurationError(f"task_leash must be two positive numbers, got {leash}")
+        self.leash = leash
+        self._p_sp = np.zeros(3)
+        self._q_sp = np.array([1.0, 0.0, 0.0, 0.0])
+
+    def reset(self) -> None:
+        """Build the controllers; the set-point starts at the end-effector's pose."""
+        super().reset()
+        ctx = self.env.feedback_context
+        self._p_sp = ctx.ee_position.copy()
+        self._q_sp = rot_to_quat(ctx.ee_rotation)
+
+    def setpoint(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Move the set-point by the action (base frame), then hold it on the leash."""
+        ctx = self.env.feedback_context
+        r_b, p_e = ctx.base_rotation, ctx.ee_position
+        p_sp = self._p_sp + r_b @ (self.position_step * a[:3])
+        gap = p_sp - p_e
+        dist = math.sqrt(float(gap @ gap))
+        if dist > self.leash[0]:
+            p_sp = p_e + (self.leash[0] / dist) * gap
+        turn_sp = rotation_vector_quaternion(r_b @ (self.attitude_step * a[3:]))
+        q_sp = quat_multiply(turn_sp, self._q_sp)
+        q_e = rot_to_quat(ctx.ee_rotation)
+        turn = _rotation_vector(quat_multiply(q_sp, _conjugate(q_e)))
+        angle = math.sqrt(float(turn @ turn))
+        if angle > self.leash[1]:
+            q_sp = quat_multiply(rotation_vector_quaternion((self.leash[1] / angle) * turn), q_e)
+        self._p_sp = p_sp
+        self._q_sp = q_sp / math.sqrt(float(q_sp @ q_sp))
+        return self._p_sp.copy(), self._q_sp.copy()
+
+    def observation_blocks(self) -> dict[str, int]:
+        """``setpoint_position_error`` and ``setpoint_attitude_error`` (3 each)."""
+        return {"setpoint_position_error": 3, "setpoint_attitude_error": 3}
+
+    def observation(self, ctx: Any) -> np.ndarray:
+        """``R_b^T (p_sp - p_d)`` [m] and ``R_b^T rotvec(q_sp q_d*)`` [rad] at ``ctx``."""
+        target = self.env.target
+        r_t = ctx.base_rotation.T
+        att = _rotation_vector(quat_multiply(self._q_sp, _conjugate(target.quaternion)))
+        return np.concatenate([r_t @ (self._p_sp - target.position), r_t @ att])
+
+
 def make_action_interface(
     env: Any,
     mode: str,
-    task_position_step: float = 0.1,
-    task_attitude_step: float = 0.2,
+    task_position_step: float | None = None,
+    task_attitude_step: float | None = None,
     task_barriers: bool = True,
+    task_leash: tuple[float, float] = (0.1, 0.2),
 ) -> ActionInterface:
-    """The interface of ``mode`` (one of :data:`ACTION_MODES`) for ``env``."""
+    """The interface of ``mode`` (one of :data:`ACTION_MODES`) for ``env``.
+
+    ``task_position_step`` / ``task_attitude_step`` of ``None`` take the mode's
+    defaults: 0.1 m / 0.2 rad per action for ``"task"``, 0.01 m / 0.02 rad per step
+    for ``"task_rates"``.
+    """
     if mode == "inputs":
         return ActionInterface(env)
     if mode == "input_rates":
         return InputRateAction(env)
     if mode == "task":
-        return TaskAction(env, task_position_step, task_attitude_step, task_barriers)
+        return TaskAction(
+            env,
+            0.1 if task_position_step is None else task_position_step,
+            0.2 if task_attitude_step is None else task_attitude_step,
+            task_barriers,
+        )
+    if mode == "task_rates":
+        return TaskRateAction(
+            env,
+            0.01 if task_position_step is None else task_position_step,
+            0.02 if task_attitude_step is None else task_attitude_step,
+            task_barriers,
+            task_leash,
+        )
     raise ConfigurationError(f"action_mode must be one of {ACTION_MODES}, got {mode!r}")

@@ -23,6 +23,7 @@ with the same ``u_max`` and ``du_max`` passes unchanged.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any, NamedTuple
 
 import gymnasium as gym
@@ -121,12 +122,21 @@ class AIAUVBaseEnv(gym.Env):
         action_mode: What the action means, one of :data:`ACTION_MODES`
             (:mod:`aiauv_gym.envs.actions`): ``"task"`` (default; end-effector
             set-point offsets tracked by the CLF-ECBF QP controller), ``"inputs"``
-            (thruster forces and joint torques) or ``"input_rates"`` (their changes).
-        task_position_step: ``"task"`` mode: set-point offset at ``a = 1`` [m].
-        task_attitude_step: ``"task"`` mode: attitude offset at ``a = 1`` [rad].
-        task_barriers: ``"task"`` mode: the QP holds the env's barriers.
-        correction_penalty: ``"task"`` mode with barriers: weight of the reward term
+            (thruster forces and joint torques), ``"input_rates"`` (their changes)
+            or ``"task_rates"`` (the rate of a persistent end-effector set-point).
+        task_position_step: ``"task"`` mode: set-point offset at ``a = 1`` [m]
+            (default 0.1); ``"task_rates"``: set-point move per step at ``a = 1`` [m]
+            (default 0.01).
+        task_attitude_step: The same for the attitude [rad] (defaults 0.2, 0.02).
+        task_barriers: Task modes: the QP holds the env's barriers.
+        task_leash: ``"task_rates"``: largest distance [m] and angle [rad] of the
+            set-point from the end-effector.
+        correction_penalty: Task modes with barriers: weight of the reward term
             ``qp_correction = -w ||(u - u_nom) / u_max||^2``.
+        observation_blocks: Names of the observation blocks to keep, in the order of
+            :attr:`observation_structure` (``None``: all). The reward and the safety
+            never depend on the observation; a smaller observation helps learning
+            (``docs/results.md``).
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
@@ -151,10 +161,12 @@ class AIAUVBaseEnv(gym.Env):
         feedback: str = "true",
         cost_type: str = "indicator",
         action_mode: str = "task",
-        task_position_step: float = 0.1,
-        task_attitude_step: float = 0.2,
+        task_position_step: float | None = None,
+        task_attitude_step: float | None = None,
         task_barriers: bool = True,
+        task_leash: tuple[float, float] = (0.1, 0.2),
         correction_penalty: float = 0.1,
+        observation_blocks: Sequence[str] | None = None,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ConfigurationError(
@@ -194,12 +206,30 @@ class AIAUVBaseEnv(gym.Env):
         self.action_mode = action_mode
         self.correction_penalty = _check_weight(correction_penalty, "correction_penalty")
         self._actions = make_action_interface(
-            self, action_mode, task_position_step, task_attitude_step, task_barriers
+            self, action_mode, task_position_step, task_attitude_step, task_barriers, task_leash
         )
         self.action_space = self._actions.space
         self._next_input: np.ndarray | None = None
         self._steps = 0
-        self.observation_structure = self._observation_structure()
+        full = {**self._observation_structure(), **self._actions.observation_blocks()}
+        self._full_structure = full
+        self._observation_index = None
+        if observation_blocks is not None:
+            names = list(observation_blocks)
+            unknown = [n for n in names if n not in full]
+            if unknown or not names:
+                raise ConfigurationError(
+                    f"observation_blocks {unknown or names} are not blocks of this env's "
+                    f"observation; choose from {list(full)}"
+                )
+            keep, start = [], 0
+            for name, size in full.items():
+                if name in names:
+                    keep.extend(range(start, start + size))
+                start += size
+            self._observation_index = np.array(keep)
+            full = {name: size for name, size in full.items() if name in names}
+        self.observation_structure = full
         bound = self._observation_bound()
         self.observation_space = spaces.Box(-bound, bound, dtype=np.float32)
         if cost_type not in COST_TYPES:
@@ -207,7 +237,7 @@ class AIAUVBaseEnv(gym.Env):
         self.cost_type = cost_type
         self._ocean = OceanConditions(
             self.model,
-            self.observation_structure,
+            self._full_structure,
             current=current,
             plant_params=plant_params,
             observation_noise=observation_noise,
@@ -246,6 +276,8 @@ class AIAUVBaseEnv(gym.Env):
             "ee_position_error": far,
             "obstacle_relative_position": far,
             "base_position_error": far,
+            "setpoint_position_error": far,
+            "setpoint_attitude_error": math.pi,
         }
         return np.concatenate(
             [
@@ -534,7 +566,7 @@ class AIAUVBaseEnv(gym.Env):
         violated = bool(np.min(self._h) < 0.0)
         terminated = out_of_domain or (self.terminate_on_violation and violated)
         terms = self._reward_terms(u, u - u_before, terminated)
-        if self.action_mode == "task":
+        if self.action_mode in ("task", "task_rates"):
             terms["qp_correction"] = -self.correction_penalty * self._actions.correction_cost()
         reward = float(sum(terms.values()))
         info = self._info(terms)
@@ -618,6 +650,8 @@ class AIAUVBaseEnv(gym.Env):
             )
         else:
             obs = self._observation_at(self._ctx, self._h, self._pos_err, self._att_err)
+        if self._observation_index is not None:
+            obs = obs[self._observation_index]
         obs = obs.astype(np.float32)
         space = self.observation_space
         return np.minimum(np.maximum(obs, space.low), space.high)
@@ -646,6 +680,7 @@ class AIAUVBaseEnv(gym.Env):
                 r_t @ (x[:3] - self._start_position),
                 np.tanh(h / self._barrier_scale),
                 self._u_prev / self.input_limit,
+                self._actions.observation(ctx),
             ]
         )
 
