@@ -6,5 +6,5 @@ from aiauv_gym.registration import register_envs
 
 register_envs()
 
-__version__ = "0.2.0"
+__version__ = "0.3.0"
 __all__ = ["AIAUV", "AIAUVError", "VehicleParams", "__version__"]

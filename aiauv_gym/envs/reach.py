@@ -56,6 +56,13 @@ class AIAUVReachEnv(AIAUVBaseEnv):
       3-5   attitude set-point: turn q_e by R_b (0.2 a) (rot. vec)  -1     1      0.2 rad
       ====  ======================================================  =====  =====  =====
 
+    * ``"task_rates"``: ``Box(-1, 1, (6,), float32)``, the rate of a persistent
+      end-effector set-point tracked by the same QP: ``p_sp += R_b (0.01 a[:3])`` and
+      ``q_sp`` turned by ``R_b (0.02 a[3:])`` per step, ``a = 0`` holds it, and a leash
+      keeps it within 0.1 m and 0.2 rad of the end-effector (``task_leash``). Adds
+      the observation blocks ``setpoint_position_error`` ``R_b^T (p_sp - p_d)`` [m]
+      and ``setpoint_attitude_error`` ``R_b^T rotvec(q_sp q_d*)`` [rad] at the end.
+      The interface ``train.py`` learns with (``hyperparams/*.yml``).
     * ``"inputs"``: ``Box(-1, 1, (15,), float32)``, ``u = 50 a`` then clipped into the
       box: thruster forces (0-6) [50 N] and joint torques (7-14) [50 N m].
     * ``"input_rates"``: ``Box(-1, 1, (15,), float32)``, ``u_k = clip(u_{k-1} + 5 a,
@@ -66,13 +73,20 @@ class AIAUVReachEnv(AIAUVBaseEnv):
     policy ``a = -10 (position error, attitude error)`` reaches every target in task
     mode with no violation, while zero and random actions in the input modes never
     succeed (random inputs leave the valid domain within 8-10 steps unfiltered).
+    For *learning*, ``"task_rates"`` with ``observation_blocks`` holding the four
+    error blocks is what PPO learns with (``docs/results.md``: white exploration
+    noise on ``"task"`` actions averages out into a random walk, and 60 observation
+    entries the task does not need slowed PPO down); it stays an option, not the
+    default, so that v1's action and observation spaces do not change.
 
     ## Observation Space
-    ``Box(-bound, bound, (70,), float32)``; ``env.unwrapped.observation_structure``
-    maps each block's name to its length, in this order. Every vector is in the base
-    frame (the start yaw is uniform in +-pi, so world-frame errors would hide the
-    task's symmetry); no world position is observed. Observations are clipped to the
-    bound: 1 where not said, ``max_joint_angle``, ``max_speed``, ``max_distance + 10``.
+    ``Box(-bound, bound, (70,), float32)`` (76 in ``"task_rates"`` mode);
+    ``env.unwrapped.observation_structure`` maps each block's name to its length, in
+    this order; ``observation_blocks=[...]`` keeps the named blocks only. Every
+    vector is in the base frame (the start yaw is uniform in +-pi, so world-frame
+    errors would hide the task's symmetry); no world position is observed.
+    Observations are clipped to the bound: 1 where not said, ``max_joint_angle``,
+    ``max_speed``, ``max_distance + 10``, pi for ``setpoint_attitude_error``.
     With ``observation_noise`` (:class:`~aiauv_gym.envs.ocean.ObservationNoise`) every
     entry is computed at the estimated state ``estimated_state`` (the delayed state
     plus sensor bias and noise) instead of the true state; the previous input stays
@@ -93,6 +107,8 @@ class AIAUVReachEnv(AIAUVBaseEnv):
     37-54    barrier_values               tanh(h / s): obstacle1 (s 0.5 m), actuation    -
                                           index (s 0.2), joint{i}_lower, _upper (0.5 rad)
     55-69    previous_input               applied input of the last step / 50           -
+    70-72    setpoint_position_error      ``"task_rates"`` only: R_b^T (p_sp - p_d)     m
+    73-75    setpoint_attitude_error      ``"task_rates"`` only: R_b^T rotvec(q_sp q_d*)  rad
     =======  ===========================  ============================================  =====
 
     ## Rewards
@@ -175,7 +191,9 @@ class AIAUVReachEnv(AIAUVBaseEnv):
 
     ## Version History
     * v1 (0.2.0): action modes (default ``"task"``), base-frame observation (70
-      entries), bounded reward terms with potential-based progress, ocean options.
+      entries), bounded reward terms with potential-based progress, ocean options;
+      0.3.0 adds the ``"task_rates"`` mode and ``observation_blocks`` (the defaults
+      are unchanged).
     * v0 (0.1.0): 15 input actions, 71-entry world-frame observation, unbounded
       tracking reward; removed (``gym.make`` of it raises ``DeprecatedEnv``).
     """
