@@ -7,7 +7,9 @@ r"""Write the measured tables of ``docs/safety.md`` from fresh benchmark runs.
         --permissiveness runs/permissiveness.json --robustness runs/robustness/robustness.json
 
 Each table replaces the block between ``<!-- NAME:begin -->`` and ``<!-- NAME:end -->``
-in the document, so no number there is copied by hand.
+in the document, so no number there is copied by hand. ``--markdown NAME=FILE`` inserts
+any script's printed markdown the same way (``docs/results.md`` uses it:
+``--doc docs/results.md README.md --markdown training=runs/training.md ...``).
 """
 
 from __future__ import annotations
@@ -158,6 +160,13 @@ def main() -> None:
     parser.add_argument("--permissiveness", type=Path)
     parser.add_argument("--robustness", type=Path)
     parser.add_argument(
+        "--markdown",
+        action="append",
+        default=[],
+        metavar="NAME=FILE",
+        help="insert a markdown file (a script's printed table) into block NAME",
+    )
+    parser.add_argument(
         "--doc", type=Path, nargs="+", default=[Path("docs/safety.md"), Path("README.md")]
     )
     args = parser.parse_args()
@@ -168,6 +177,11 @@ def main() -> None:
         blocks["permissiveness"] = permissiveness_table(json.loads(args.permissiveness.read_text()))
     if args.robustness:
         blocks["robustness"] = robustness_table(json.loads(args.robustness.read_text()))
+    for item in args.markdown:
+        name, _, path = item.partition("=")
+        if not path:
+            raise SystemExit(f"--markdown takes NAME=FILE, got {item!r}")
+        blocks[name] = Path(path).read_text().strip()
     found = dict.fromkeys(blocks, False)
     for doc in args.doc:
         text = doc.read_text()

@@ -157,11 +157,12 @@ def test_hyperparams_are_rl_zoo_entries_for_every_env_and_algo():
 @pytest.mark.slow
 def test_short_training_under_the_filter_beats_the_zero_policy(tmp_path):
     out = train.main(
-        ["--algo", "ppo", "--filter", "--seed", "0", "--timesteps", "150000", "--n-envs", "4"]
+        ["--algo", "ppo", "--filter", "--seed", "0", "--timesteps", "100000", "--n-envs", "4"]
         + ["--eval-episodes", "10", "--no-progress", "--out", str(tmp_path)]
     )
     s = json.loads((out / "summary.json").read_text())
-    env = build_env("aiauv_gym/AIAUVReach-v1", {}, True, 0.1, None)
+    # the zero policy in the interface the run trained in (the yml's env_kwargs)
+    env = build_env("aiauv_gym/AIAUVReach-v1", s["env_kwargs"], True, 0.1, None)
     zero = rollout(env, lambda obs, start: np.zeros(6, np.float32), list(range(100_000, 100_010)))
     assert s["training_violations"] == 0
     assert s["mean_return"] > np.mean(zero["return"])
