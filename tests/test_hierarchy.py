@@ -11,6 +11,7 @@ from aiauv_gym.control.hierarchy import (
     BOX_MARGIN,
     BarrierRow,
     CLFRow,
+    HardBarrierLevel,
     HierarchicalQP,
     Level,
     LevelShape,
@@ -209,6 +210,43 @@ def test_hard_barriers_hold_at_level_one():
         res = hqp.solve(levels, obj, u_prev)
         for r in levels[0].barrier_rows:
             assert r.a @ res.u >= r.b - 1e-6 * (1 + abs(r.b))
+
+
+def test_stacked_hard_rows_solve_exactly_as_their_barrier_rows():
+    # a HardBarrierLevel is the same QP as a Level of BarrierRow(a[i], b[i]): same answer
+    # bit for bit (feasible and infeasible cases, one level and under a CLF level)
+    rng = np.random.default_rng(21)
+    for case in range(12):
+        levels, obj, u_prev = random_case(rng)
+        rows = list(levels[0].barrier_rows)
+        if case % 3 == 2:  # contradictory rows: infeasible
+            rows[:2] = contradictory_rows(rng, "c")
+        a = np.array([r.a for r in rows])
+        b = np.array([r.b for r in rows])
+        names = tuple(r.name for r in rows)
+        above = [Level(levels[0].clf_rows)]
+        for head in ([], above):
+            ref_levels = [*head, Level((), tuple(rows))]
+            new_levels = [*head, HardBarrierLevel(a, b, names)]
+            assert shapes_of(ref_levels) == shapes_of(new_levels)
+            ref = HierarchicalQP(M, shapes_of(ref_levels), U_MAX, DU_MAX).solve(
+                ref_levels, obj, u_prev
+            )
+            new = HierarchicalQP(M, shapes_of(new_levels), U_MAX, DU_MAX).solve(
+                new_levels, obj, u_prev
+            )
+            assert (new.rung, new.status) == (ref.rung, ref.status)
+            assert np.array_equal(new.u, ref.u)
+            assert new.slacks == ref.slacks
+    single = SingleLevelQP(M, LevelShape(0, 18), U_MAX, DU_MAX)
+    res = single.solve(HardBarrierLevel(a, b, names), obj, u_prev)
+    assert res.u.shape == (M,)
+    with pytest.raises(InputShapeError, match="names"):
+        single.solve(HardBarrierLevel(a, b, names[:3]), obj, u_prev)
+    with pytest.raises(InputShapeError, match="barrier rows a"):
+        single.solve(HardBarrierLevel(a[:, :-1], b), obj, u_prev)
+    with pytest.raises(NonFiniteError):
+        single.solve(HardBarrierLevel(a, np.full(18, np.nan)), obj, u_prev)
 
 
 def contradictory_rows(rng, name):

@@ -133,6 +133,44 @@ def test_index_gradient_of_the_tail_bound_is_the_actuation_index_gradient():
         np.testing.assert_allclose(got, ref, rtol=1e-9, atol=1e-12 * max(1.0, np.abs(ref).max()))
 
 
+def test_compiled_rate_aware_rows_are_the_python_rows():
+    # the projection's rows come from one compiled kernel: they must be the generic
+    # RateAwareECBF.rows (Python, a second build_context along the flow) on random
+    # states, joint angles, velocities, held inputs and obstacles
+    from aiauv_gym.control.barriers import JointLimitBarriers
+    from aiauv_gym.control.context import build_context
+
+    env = make()
+    env.reset(seed=4)
+    base, ra = env.unwrapped, env._rate_aware
+    rng = np.random.default_rng(4)
+    n, lim = base.model.n_joints, np.asarray(base.model.params.joint_limits)
+    for k in range(25):
+        env.reset(seed=100 + k)
+        bars = env.filter_barriers()
+        x = base.state.copy()
+        x[:3] += rng.normal(0.0, 0.3, 3)
+        q = rng.normal(size=4)
+        x[3:7] = q / np.linalg.norm(q)
+        x[7 : 7 + n] = rng.uniform(lim[:, 0], lim[:, 1])
+        x[7 + n :] = rng.normal(0.0, 0.3, 6 + n)
+        ctx = build_context(base.model, x, 0.0)
+        u_prev = rng.uniform(-base.input_limit, base.input_limit, base.n_inputs)
+        rows = ra.rows(bars, ctx, u_prev)
+        a_ref, b_ref = np.array([r.a for r in rows]), np.array([r.b for r in rows])
+        a, b = ra.stacked_rows(bars, ctx, u_prev)
+        np.testing.assert_allclose(a, a_ref, rtol=1e-10, atol=1e-12 * np.abs(a_ref).max())
+        np.testing.assert_allclose(b, b_ref, rtol=1e-10, atol=1e-10 * np.abs(b_ref).max())
+        by_barrier = env.rows(ctx, u_prev)
+        assert [r.name for rs in by_barrier for r in rs] == [r.name for r in rows]
+        assert np.array_equal(np.array([r.b for rs in by_barrier for r in rs]), b)
+    # a barrier set the kernel does not cover takes the generic rows
+    joints = [JointLimitBarriers(lim)]
+    a, b = ra.stacked_rows(joints, ctx, u_prev)
+    ref = ra.rows(joints, ctx, u_prev)
+    assert np.array_equal(b, [r.b for r in ref]) and a.shape == (2 * n, base.n_inputs)
+
+
 def test_certificate_barrier_values_are_the_envs():
     env = make()
     env.reset(seed=2)

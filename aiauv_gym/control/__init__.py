@@ -16,6 +16,7 @@ from aiauv_gym.control.controller import (
 from aiauv_gym.control.hierarchy import (
     BarrierRow,
     CLFRow,
+    HardBarrierLevel,
     HierarchicalQP,
     HierarchyResult,
     Level,
@@ -29,6 +30,7 @@ __all__ = [
     "CLFECBFController",
     "CLFRow",
     "ControlStep",
+    "HardBarrierLevel",
     "HierarchicalQP",
     "HierarchyResult",
     "Level",

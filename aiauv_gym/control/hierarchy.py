@@ -162,6 +162,24 @@ class Level(NamedTuple):
     task_rows: np.ndarray | None = None
 
 
+class HardBarrierLevel(NamedTuple):
+    r"""A level of hard barrier rows only, already stacked: :math:`a u \ge b` row by row.
+
+    Solves exactly as a :class:`Level` of the rows ``BarrierRow(a[i], b[i])`` (no CLF
+    rows, no slacks, no task rows), without building a row object per barrier (the
+    safety filter's projection).
+
+    Attributes:
+        a: Row matrix. Shape (k, m).
+        b: Lower bounds. Shape (k,).
+        names: One label per row, or empty (``barrier0``, ``barrier1``, ...).
+    """
+
+    a: np.ndarray
+    b: np.ndarray
+    names: tuple[str, ...] = ()
+
+
 class LevelShape(NamedTuple):
     """Row counts of a level, fixed when a :class:`HierarchicalQP` is built.
 
@@ -175,8 +193,10 @@ class LevelShape(NamedTuple):
     n_task: int = 0
 
     @classmethod
-    def of(cls, level: Level) -> LevelShape:
+    def of(cls, level: Level | HardBarrierLevel) -> LevelShape:
         """Return the shape of ``level``."""
+        if isinstance(level, HardBarrierLevel):
+            return cls(0, len(level.b))
         n_soft = sum(row.slack_weight is not None for row in level.barrier_rows)
         n_task = 0 if level.task_rows is None else len(level.task_rows)
         return cls(len(level.clf_rows), len(level.barrier_rows) - n_soft, n_soft, n_task)
@@ -267,8 +287,26 @@ def _weights(values: list, what: str, allow_none: bool) -> np.ndarray:
     return arr
 
 
-def _level_rows(level: Level, m: int, index: int) -> _Rows:
+def _level_rows(level: Level | HardBarrierLevel, m: int, index: int) -> _Rows:
     """Validate and stack the rows of level ``index``."""
+    if isinstance(level, HardBarrierLevel):
+        k = len(level.b)
+        bar_a = as_array(level.a, (k, m), f"level {index} barrier rows a")
+        bar_b = as_vector(level.b, k, f"level {index} barrier rows b")
+        names = tuple(level.names) or tuple(f"barrier{j}" for j in range(k))
+        if len(names) != k:
+            raise InputShapeError(f"level {index}: {len(names)} names for {k} barrier rows")
+        empty = np.zeros(0)
+        return _Rows(
+            np.zeros((0, m)),
+            empty,
+            empty,
+            bar_a,
+            bar_b,
+            np.full(k, np.nan),
+            names,
+            np.zeros((0, m)),
+        )
     clf_a, clf_b = _stack(level.clf_rows, m, f"level {index} CLF")
     bar_a, bar_b = _stack(level.barrier_rows, m, f"level {index} barrier")
     clf_w = _weights([r.weight for r in level.clf_rows], "CLF weights", False)
@@ -461,7 +499,7 @@ class HierarchicalQP:
 
     def solve(
         self,
-        levels: Sequence[Level],
+        levels: Sequence[Level | HardBarrierLevel],
         objective: Objective | Sequence[Objective],
         u_prev: object,
     ) -> HierarchyResult:
@@ -469,7 +507,8 @@ class HierarchicalQP:
 
         Args:
             levels: The levels, highest priority first, with the row counts given
-                at construction.
+                at construction (a :class:`HardBarrierLevel` counts as a
+                :class:`Level` of its hard barrier rows).
             objective: The input cost, shared by every level, or one per level.
             u_prev: Input applied at the previous step [N or N m]. Shape (m,).
 
@@ -491,7 +530,7 @@ class HierarchicalQP:
         box = _Box(*self.box(u_prev), -self.u_max, self.u_max)
         return _Run(self, rows, objs, box, u_prev).execute(start)
 
-    def _validate_levels(self, levels: Sequence[Level]) -> list[_Rows]:
+    def _validate_levels(self, levels: Sequence[Level | HardBarrierLevel]) -> list[_Rows]:
         """Check the level count and row counts; return the stacked rows."""
         if len(levels) != self.n_levels:
             raise ConfigurationError(f"expected {self.n_levels} levels, got {len(levels)}")
@@ -655,7 +694,13 @@ class SingleLevelQP(HierarchicalQP):
     ):
         super().__init__(n_inputs, [shape], u_max, du_max, **kwargs)
 
-    def solve(self, level: Level | Sequence[Level], objective: Objective, u_prev: object):
-        """Solve the single QP; ``level`` may be one :class:`Level` or a list to merge."""
-        merged = level if isinstance(level, Level) else merge_levels(level)
+    def solve(
+        self,
+        level: Level | HardBarrierLevel | Sequence[Level],
+        objective: Objective,
+        u_prev: object,
+    ):
+        """Solve the single QP; ``level`` may be one level or a list of :class:`Level` to merge."""
+        single = isinstance(level, (Level, HardBarrierLevel))
+        merged = level if single else merge_levels(level)
         return super().solve([merged], objective, u_prev)

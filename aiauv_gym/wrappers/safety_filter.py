@@ -79,7 +79,14 @@ from aiauv_gym.control.barriers import (
     RateAwareECBF,
     SphereObstacleBarrier,
 )
-from aiauv_gym.control.hierarchy import BarrierRow, HierarchicalQP, Level, LevelShape, Objective
+from aiauv_gym.control.hierarchy import (
+    BarrierRow,
+    HardBarrierLevel,
+    HierarchicalQP,
+    Level,
+    LevelShape,
+    Objective,
+)
 from aiauv_gym.control.qp import DEFAULT_BACKEND
 from aiauv_gym.errors import ConfigurationError, InputShapeError, NonFiniteError
 from aiauv_gym.wrappers.certificate import (
@@ -420,9 +427,17 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
         barriers = self.filter_barriers()
         if self.barrier_model == "ecbf":
             return [b.rows(ctx) for b in barriers]
-        flat = self._rate_aware.rows(barriers, ctx, u_prev)
-        sizes = np.cumsum([0] + [b.size for b in barriers])
-        return [flat[i:j] for i, j in zip(sizes[:-1], sizes[1:], strict=True)]
+        a, b = self._rate_aware.stacked_rows(barriers, ctx, u_prev)
+        out, k = [], 0
+        for barrier in barriers:
+            out.append(
+                [
+                    BarrierRow(a[k + i], float(b[k + i]), barrier.slack_weight, barrier.names[i])
+                    for i in range(barrier.size)
+                ]
+            )
+            k += barrier.size
+        return out
 
     def filter_barriers(self) -> list[Barrier]:
         """The tightened barriers the filter enforces, same names as the env's."""
@@ -449,7 +464,21 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
         out.append(JointLimitBarriers(limits, gains=g))
         return out
 
-    def _levels(self, barriers: list[Barrier], ctx, u_prev: np.ndarray) -> list[Level]:
+    def _levels(
+        self, barriers: list[Barrier], ctx, u_prev: np.ndarray
+    ) -> list[Level | HardBarrierLevel]:
+        if self.barrier_model == "rate_aware":
+            # the rows as arrays (one compiled kernel), straight into the QP: the filter's
+            # barriers are all hard, the obstacles first (level 1 when hierarchical)
+            a, b = self._rate_aware.stacked_rows(barriers, ctx, u_prev)
+            names = tuple(name for barrier in barriers for name in barrier.names)
+            k = sum(isinstance(barrier, SphereObstacleBarrier) for barrier in barriers)
+            if self.mode == "single" or k == 0 or k == len(b):
+                return [HardBarrierLevel(a, b, names)]
+            return [
+                HardBarrierLevel(a[:k], b[:k], names[:k]),
+                HardBarrierLevel(a[k:], b[k:], names[k:]),
+            ]
         groups: list[list] = [[], []]
         for barrier, rows in zip(barriers, self.rows(ctx, u_prev), strict=True):
             group = 0 if isinstance(barrier, SphereObstacleBarrier) else 1

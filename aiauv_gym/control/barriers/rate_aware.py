@@ -76,11 +76,17 @@ from collections.abc import Sequence
 import numpy as np
 from numba import njit
 
+from aiauv_gym.control.barriers.actuation import ActuationIndexBarrier
 from aiauv_gym.control.barriers.base import Barrier, BarrierOutput
+from aiauv_gym.control.barriers.joint_limits import JointLimitBarriers
+from aiauv_gym.control.barriers.obstacle import SphereObstacleBarrier
 from aiauv_gym.control.context import ControlContext, build_context
 from aiauv_gym.control.hierarchy import BarrierRow
-from aiauv_gym.errors import ParameterError
+from aiauv_gym.errors import NonFiniteError, ParameterError
 from aiauv_gym.model import AIAUV
+from aiauv_gym.model import dynamics as dyn
+from aiauv_gym.model import kinematics as kin
+from aiauv_gym.model.actuation import actuation_index_directional_kernel
 from aiauv_gym.model.dynamics import kinematic_rates
 
 
@@ -113,6 +119,8 @@ class RateAwareECBF:
         self.dt = float(dt)
         self.eps = float(eps)
         self.poles = (float(p[0]), float(p[1]), float(p[2]))
+        self._plan_barriers: list[Barrier] = []
+        self._plan: tuple | None = None
 
     def flow_context(self, ctx: ControlContext, u: np.ndarray) -> ControlContext:
         """Context at ``x + eps * x_dot`` with ``x_dot = f(x) + g(x) u``."""
@@ -174,6 +182,88 @@ class RateAwareECBF:
             k += barrier.size
         return rows
 
+    def stacked_rows(
+        self, barriers: Sequence[Barrier], ctx: ControlContext, u_prev: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The rows of :meth:`rows` as arrays ``(a, b)``: ``a @ u >= b`` row by row.
+
+        For the safety filter's barrier set (any number of
+        :class:`SphereObstacleBarrier`, then one :class:`ActuationIndexBarrier` of this
+        model, then one :class:`JointLimitBarriers`) the whole chain (both barrier
+        evaluations, the context along the flow, the bounds) is one compiled kernel,
+        equal to :meth:`rows` to round-off (``tests/test_safety_filter.py``); other
+        barrier sets take :meth:`rows` and stack it.
+
+        Args:
+            barriers: The barriers, in order.
+            ctx: Context at the current state.
+            u_prev: Input held over the previous step [N, N m]. Shape (m,).
+
+        Returns:
+            ``a`` of shape (k, m) and ``b`` of shape (k,), k scalar barriers in order.
+
+        Raises:
+            NonFiniteError: If the rows are not finite (a state outside the model's range).
+        """
+        plan = self._compiled_plan(barriers)
+        u_prev = np.ascontiguousarray(u_prev, dtype=np.float64)
+        if plan is None:
+            rows = self.rows(barriers, ctx, u_prev)
+            return np.array([r.a for r in rows]), np.array([r.b for r in rows])
+        centers, clearances, sigma_min, limits = plan
+        terms = ctx.terms
+        a, b = _stacked_rows_kernel(
+            self.model._pk,
+            self.model._ee_offset,
+            ctx.x,
+            terms.zeta_input,
+            terms.zeta_drift,
+            ctx.ee_position,
+            ctx.ee_rotation,
+            ctx.ee_jacobian,
+            ctx.ee_twist,
+            ctx.ee_bias_acc,
+            u_prev,
+            centers,
+            clearances,
+            sigma_min,
+            limits,
+            self.eps,
+            self.dt,
+            *self.poles,
+        )
+        if not (np.isfinite(b).all() and np.isfinite(a).all()):
+            raise NonFiniteError("rate-aware barrier rows are not finite at this state")
+        return a, b
+
+    def _compiled_plan(self, barriers: Sequence[Barrier]) -> tuple | None:
+        """Packed data of a barrier set the compiled kernel covers, else ``None``."""
+        if len(barriers) == len(self._plan_barriers) and all(
+            b is c for b, c in zip(barriers, self._plan_barriers, strict=True)
+        ):
+            return self._plan
+        self._plan_barriers, self._plan = list(barriers), None
+        k = len(barriers) - 2
+        n = self.model.n_joints
+        obstacles, index, joints = barriers[:k], barriers[k : k + 1], barriers[k + 1 :]
+        if (
+            k >= 0
+            and all(type(b) is SphereObstacleBarrier for b in obstacles)
+            and type(index[0]) is ActuationIndexBarrier
+            and index[0]._pk is self.model._pk
+            and type(joints[0]) is JointLimitBarriers
+            and joints[0].n_joints == n
+        ):
+            # h - tightening enters the rows: fold each barrier's tightening into its offset
+            centers = np.array([b.center for b in obstacles], dtype=np.float64).reshape(k, 3)
+            clearances = np.array([b.clearance + b.tightening for b in obstacles], np.float64)
+            jl = joints[0]
+            limits = np.ascontiguousarray(jl.limits, dtype=np.float64) + np.array(
+                [jl.tightening, -jl.tightening]
+            )
+            self._plan = (centers, clearances, index[0].sigma_min + index[0].tightening, limits)
+        return self._plan
+
     def required_psi(
         self, h: np.ndarray, h_dot: np.ndarray, psi: np.ndarray, phi: np.ndarray
     ) -> np.ndarray:
@@ -218,3 +308,178 @@ def _row_bounds(
     psi = lf2 + a @ u_prev
     phi = (jac_eps @ zeta_dot_eps + drift_eps - psi) / eps
     return a @ u_prev + _required_psi(h, h_dot, psi, phi, t, p1, p2, p3) - psi
+
+
+@njit(cache=True, nogil=True)
+def _ee_from_head_into(vec, offset, out):  # pragma: no cover - compiled
+    """``out = Ad^-1(A_e) vec`` (rows (v, omega)) for a column block or a twist."""
+    out[:] = vec
+    out[1] += offset * vec[5]
+    out[2] -= offset * vec[4]
+
+
+@njit(cache=True, nogil=True)
+def _outputs_into(
+    pk,
+    x,
+    rate,
+    ee_pos,
+    ee_rot,
+    ee_jac,
+    ee_twist,
+    ee_bias,
+    centers,
+    clearances,
+    sigma_min,
+    limits,
+    h,
+    h_dot,
+    jac,
+    drift,
+):  # pragma: no cover - compiled
+    """The outputs of the filter's barriers (obstacles, index, joints) into the arrays.
+
+    The arithmetic of ``SphereObstacleBarrier.output``, ``ActuationIndexBarrier.output``
+    and ``JointLimitBarriers.output`` (``h`` already minus the tightening).
+    """
+    k = centers.shape[0]
+    nd = ee_jac.shape[1]
+    n = nd - 6
+    v0, v1, v2 = ee_twist[0], ee_twist[1], ee_twist[2]
+    w0, w1, w2 = ee_twist[3], ee_twist[4], ee_twist[5]
+    p_dot = ee_rot @ ee_twist[:3]
+    cr = np.empty(3)  # bias_acc + w x v, in the EE frame
+    cr[0] = ee_bias[0] + (w1 * v2 - w2 * v1)
+    cr[1] = ee_bias[1] + (w2 * v0 - w0 * v2)
+    cr[2] = ee_bias[2] + (w0 * v1 - w1 * v0)
+    acc_w = ee_rot @ cr
+    jac_w = ee_rot @ ee_jac[:3]
+    pp = p_dot @ p_dot
+    for i in range(k):
+        diff = ee_pos - centers[i]
+        dist = max(np.sqrt(diff @ diff), 1e-9)
+        nrm = diff / dist
+        npd = nrm @ p_dot
+        h[i] = dist - clearances[i]
+        h_dot[i] = npd
+        jac[i, :] = nrm @ jac_w
+        drift[i] = nrm @ acc_w + (pp - npd**2) / dist
+    sigma, grad, curvature = actuation_index_directional_kernel(pk, x[7 : 7 + n], rate)
+    h[k] = sigma - sigma_min
+    h_dot[k] = grad @ rate
+    jac[k, :] = 0.0
+    jac[k, 6:] = grad
+    drift[k] = curvature
+    for j in range(n):
+        th = x[7 + j]
+        h[k + 1 + j] = th - limits[j, 0]
+        h[k + 1 + n + j] = limits[j, 1] - th
+        h_dot[k + 1 + j] = rate[j]
+        h_dot[k + 1 + n + j] = -rate[j]
+        jac[k + 1 + j, :] = 0.0
+        jac[k + 1 + n + j, :] = 0.0
+        jac[k + 1 + j, 6 + j] = 1.0
+        jac[k + 1 + n + j, 6 + j] = -1.0
+        drift[k + 1 + j] = 0.0
+        drift[k + 1 + n + j] = 0.0
+
+
+@njit(cache=True, nogil=True)
+def _stacked_rows_kernel(
+    pk,
+    offset,
+    x,
+    zeta_input,
+    zeta_drift,
+    ee_pos,
+    ee_rot,
+    ee_jac,
+    ee_twist,
+    ee_bias,
+    u_prev,
+    centers,
+    clearances,
+    sigma_min,
+    limits,
+    eps,
+    t,
+    p1,
+    p2,
+    p3,
+):  # pragma: no cover - compiled
+    """``(a, b)`` of :meth:`RateAwareECBF.stacked_rows` for the filter's barrier set.
+
+    The outputs at x from the context's quantities, the context at
+    ``x + eps x_dot`` (the arithmetic of :func:`build_context`: the model terms, the
+    link twists, the end-effector frame), the outputs there, then :func:`_row_bounds`.
+    """
+    n = pk[1].shape[0]
+    nd = 6 + n
+    nc = 7 + n
+    nb = centers.shape[0] + 1 + 2 * n
+    h = np.empty(nb)
+    h_dot = np.empty(nb)
+    jac = np.empty((nb, nd))
+    drift = np.empty(nb)
+    rate = np.ascontiguousarray(x[nc + 6 :])
+    _outputs_into(
+        pk,
+        x,
+        rate,
+        ee_pos,
+        ee_rot,
+        ee_jac,
+        ee_twist,
+        ee_bias,
+        centers,
+        clearances,
+        sigma_min,
+        limits,
+        h,
+        h_dot,
+        jac,
+        drift,
+    )
+    a = jac @ zeta_input
+    lf2 = jac @ zeta_drift + drift
+    # the context along the flow under the held input
+    x_dot = np.empty(x.shape[0])
+    x_dot[:nc] = kinematic_rates(x, n)
+    x_dot[nc:] = zeta_drift + zeta_input @ u_prev
+    x_eps = x + eps * x_dot
+    _, _, _, drift_e, input_e, links, poses = dyn.control_terms(x_eps, pk)
+    zeta_e = np.ascontiguousarray(x_eps[nc:])
+    rots = kin.joint_rotations(pk[1], x_eps[7:nc].copy())
+    _, link_acc = kin.link_twists(pk[0], pk[1], rots, zeta_e)
+    jac_e = np.empty((6, nd))
+    _ee_from_head_into(links[n], offset, jac_e)
+    head = poses[n]
+    ee_pos_e = head[:3, 3] + offset * head[:3, 0]
+    ee_rot_e = np.ascontiguousarray(head[:3, :3])
+    bias_e = np.empty(6)
+    _ee_from_head_into(link_acc[n], offset, bias_e)
+    h_e = np.empty(nb)
+    h_dot_e = np.empty(nb)
+    jac_eps = np.empty((nb, nd))
+    drift_eps = np.empty(nb)
+    _outputs_into(
+        pk,
+        x_eps,
+        np.ascontiguousarray(zeta_e[6:]),
+        ee_pos_e,
+        ee_rot_e,
+        jac_e,
+        jac_e @ zeta_e,
+        bias_e,
+        centers,
+        clearances,
+        sigma_min,
+        limits,
+        h_e,
+        h_dot_e,
+        jac_eps,
+        drift_eps,
+    )
+    zeta_dot_eps = drift_e + input_e @ u_prev
+    b = _row_bounds(a, lf2, u_prev, jac_eps, zeta_dot_eps, drift_eps, h, h_dot, eps, t, p1, p2, p3)
+    return a, b
