@@ -121,6 +121,74 @@ def test_brake_continuation_needs_the_predicted_state_bit_for_bit():
     assert cert.continuation(x1, u) is None
 
 
+def test_reused_certificate_workspaces_give_the_fresh_results_bit_for_bit():
+    # the certifier keeps its scratch between calls; each call must equal the kernels
+    # that allocate everything afresh (rollout, brake_input, barrier_values)
+    from aiauv_gym.wrappers import certificate as cm
+
+    env = make()
+    env.reset(seed=5)
+    base, cert, rng = env.unwrapped, env.certifier, np.random.default_rng(5)
+    outcomes = set()
+    for _ in range(25):
+        x, u_prev = base.state, base.last_input
+        brake = cert.brake(x, u_prev)
+        ref_brake, *_ = cm.brake_input(
+            x, cert._pk, cert.brake_rate, u_prev, cert._du_max, cert._u_max
+        )
+        assert np.array_equal(brake, ref_brake)
+        vals = np.empty(cert.margins.shape[0])
+        cm.barrier_values(
+            x,
+            cert._pk,
+            cert._ee_offset,
+            cert._centers,
+            cert._clear,
+            cert._sigma_min,
+            cert._limits,
+            vals,
+        )
+        assert np.array_equal(cert.barrier_values(x), vals)
+        _, u_rl = base.scale_action(rng.uniform(-1, 1, 15))
+        for u in (u_rl, brake, 0.5 * (u_rl + brake)):
+            got = cert.certify(x, u)
+            plan, pmin, x_next = (
+                np.zeros((cert.max_steps, 15)),
+                np.zeros(cert.max_steps),
+                np.zeros(29),
+            )
+            code, lowest, steps = cm.rollout(
+                x,
+                u,
+                cert._dt,
+                cert._n_sub,
+                cert._method,
+                cert._pk,
+                cert._ee_offset,
+                cert._centers,
+                cert._clear,
+                cert._sigma_min,
+                cert._limits,
+                cert.margins,
+                cert.brake_rate,
+                cert.tail_factor,
+                cert._du_max,
+                cert._u_max,
+                cert.max_steps,
+                plan,
+                pmin,
+                x_next,
+            )
+            assert (got.reason, got.steps, got.min_barrier) == (cm._REASONS[code], steps, lowest)
+            assert np.array_equal(got.plan, plan[:steps])
+            assert np.array_equal(got.period_margins, pmin[:steps])
+            if got.next_state is not None:
+                assert np.array_equal(got.next_state, x_next)
+            outcomes.add(got.reason)
+        env.step(rng.uniform(-1, 1, 15).astype(np.float32))
+    assert {"certified", "barrier"} <= outcomes
+
+
 def test_index_gradient_of_the_tail_bound_is_the_actuation_index_gradient():
     from aiauv_gym.model.actuation import actuation_index
     from aiauv_gym.wrappers.certificate import index_gradient
