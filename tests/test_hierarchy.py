@@ -216,6 +216,7 @@ def test_stacked_hard_rows_solve_exactly_as_their_barrier_rows():
     # a HardBarrierLevel is the same QP as a Level of BarrierRow(a[i], b[i]): same answer
     # bit for bit (feasible and infeasible cases, one level and under a CLF level)
     rng = np.random.default_rng(21)
+    solved = 0
     for case in range(12):
         levels, obj, u_prev = random_case(rng)
         rows = list(levels[0].barrier_rows)
@@ -238,6 +239,22 @@ def test_stacked_hard_rows_solve_exactly_as_their_barrier_rows():
             assert (new.rung, new.status) == (ref.rung, ref.status)
             assert np.array_equal(new.u, ref.u)
             assert new.slacks == ref.slacks
+        # the answer-only path of a single hard level: the same u and status bit for bit
+        fast = HierarchicalQP(M, [LevelShape(0, 18)], U_MAX, DU_MAX, soften=False)
+        full = HierarchicalQP(M, [LevelShape(0, 18)], U_MAX, DU_MAX, soften=False)
+        u, status = fast.solve_hard_level(a, b, obj, u_prev)
+        ref = full.solve([HardBarrierLevel(a, b)], obj, u_prev)
+        assert status == ref.status
+        assert (u is None) == (ref.rung > 0)
+        assert u is None or np.array_equal(u, ref.u)
+        solved += u is not None
+    assert 0 < solved < 12
+    with pytest.raises(ConfigurationError, match="soften"):
+        HierarchicalQP(M, [LevelShape(0, 18)], U_MAX, DU_MAX).solve_hard_level(a, b, obj, u_prev)
+    with pytest.raises(QPError):
+        HierarchicalQP(
+            M, [LevelShape(0, 2)], U_MAX, DU_MAX, soften=False, raise_on_failure=True
+        ).solve_hard_level(np.vstack([a[0], -a[0]]), np.ones(2), obj, u_prev)
     single = SingleLevelQP(M, LevelShape(0, 18), U_MAX, DU_MAX)
     res = single.solve(HardBarrierLevel(a, b, names), obj, u_prev)
     assert res.u.shape == (M,)

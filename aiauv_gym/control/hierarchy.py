@@ -530,6 +530,47 @@ class HierarchicalQP:
         box = _Box(*self.box(u_prev), -self.u_max, self.u_max)
         return _Run(self, rows, objs, box, u_prev).execute(start)
 
+    def solve_hard_level(
+        self, a: object, b: object, objective: Objective, u_prev: object
+    ) -> tuple[np.ndarray | None, str]:
+        """The input of ``solve([HardBarrierLevel(a, b)], objective, u_prev)``, nothing else.
+
+        For a hierarchy of one level of hard barrier rows built with ``soften=False``
+        (the safety filter's projection), without the account of :class:`HierarchyResult`:
+        the same QP, the same solver call, the same clipped input bit for bit when
+        :meth:`solve` ends at rung 0, else ``None``.
+
+        Returns:
+            ``(u, status)``: ``u`` (shape (m,)) and ``"solved"``, or ``None`` and
+            ``"held_previous_input"`` (the status :meth:`solve` reports then).
+
+        Raises:
+            ConfigurationError: If the hierarchy is not one level of ``len(b)`` hard rows
+                without softening.
+            InputShapeError, NonFiniteError: As :meth:`solve`.
+            QPError: On a failure when ``raise_on_failure`` is True.
+        """
+        k = len(b)
+        if self.n_levels != 1 or self.soften or self.shapes[0] != LevelShape(0, k):
+            raise ConfigurationError(
+                "solve_hard_level needs one level of hard rows, soften=False and "
+                f"{self.shapes} == ({LevelShape(0, k)},)"
+            )
+        rows = _level_rows(HardBarrierLevel(a, b, ("",) * k), self.m, 0)
+        obj = self._objectives(objective)[0]
+        u_prev = as_vector(u_prev, self.m, "u_prev")
+        lo, hi = self.box(u_prev)
+        box = _Box(lo, hi, -self.u_max, self.u_max)
+        soft = np.zeros(k, dtype=bool)
+        problem = _assemble(rows, soft, obj, box, np.zeros((0, self.m)), np.zeros(0))
+        res = self._qps[0].solve_problem(problem, check=False)
+        if not res.solved:
+            if self.raise_on_failure:
+                data = {"level": 0, "softened": False, "result": res, "problem": problem}
+                raise QPError("hierarchical QP: level 1 failed", res.status, data)
+            return None, STATUS_HELD
+        return np.minimum(np.maximum(res.z[: self.m], lo), hi), STATUS_SOLVED
+
     def _validate_levels(self, levels: Sequence[Level | HardBarrierLevel]) -> list[_Rows]:
         """Check the level count and row counts; return the stacked rows."""
         if len(levels) != self.n_levels:

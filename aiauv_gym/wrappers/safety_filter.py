@@ -407,11 +407,15 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
         # no warm start survives a solve, so a seed (or a pickle) fixes the rollout
         # bit for bit
         self._qp.reset()
-        res = self._qp.solve(levels, obj, u_prev)
-        if res.rung > 0:
-            return None, res.status
+        if len(levels) == 1 and isinstance(levels[0], HardBarrierLevel):
+            u, status = self._qp.solve_hard_level(levels[0].a, levels[0].b, obj, u_prev)
+        else:
+            res = self._qp.solve(levels, obj, u_prev)
+            u, status = (res.u if res.rung == 0 else None), res.status
+        if u is None:
+            return None, status
         lo, hi = base.input_box()
-        return np.minimum(np.maximum(res.u, lo), hi), res.status
+        return np.minimum(np.maximum(u, lo), hi), status
 
     # ------------------------------------------------------------- internals
     def rows(self, ctx, u_prev: np.ndarray) -> list[list[BarrierRow]]:
