@@ -251,6 +251,20 @@ def test_directional_kernel_is_the_hessian_along_v(name):
             assert q == pytest.approx(v @ hess @ v, abs=(1e-6 * scale + 1e-8) * (1 + v @ v))
 
 
+@pytest.mark.parametrize("name", list(MODELS))
+def test_directional_columns_are_the_full_tensor_contracted_bit_for_bit(name):
+    """directional_columns skips the full ddBt: same Bt, dBt and ddBt[v, v] to the bit."""
+    model = MODELS[name]
+    rng = np.random.default_rng(17)
+    for theta in [*_thetas(model, 12, count=4), np.zeros(model.n_joints)]:
+        bt, dbt, ddbt = act.thruster_columns(model._pk, theta, True)
+        for v in (rng.normal(size=model.n_joints), np.zeros(model.n_joints)):
+            bt2, dbt2, ddbv = act.directional_columns(model._pk, theta, v)
+            assert np.array_equal(bt2, bt) and np.array_equal(dbt2, dbt)
+            assert np.array_equal(ddbv, act._along(dbt, ddbt, v)[1])
+            assert np.array_equal(act._along_first(dbt, v), act._along(dbt, ddbt, v)[0])
+
+
 def test_kernel_matches_wrapper():
     model = MODELS["eelume"]
     theta = _thetas(model, 10, count=1)[0]

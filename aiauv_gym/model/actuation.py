@@ -195,7 +195,7 @@ def thruster_columns(pk: tuple, theta: np.ndarray, second: bool):
 
     Returns:
         ``(Bt, dBt, ddBt)`` of shapes (6+n, p), (n, 6+n, p), (n, n, 6+n, p); ddBt
-        is symmetric in its first two indices.
+        is symmetric in its first two indices (shape (0, 0, 6+n, p) without ``second``).
     """
     lengths, axes, thr_link, thr_wrench = pk[0], pk[1], pk[7], pk[8]
     n = axes.shape[0]
@@ -204,7 +204,8 @@ def thruster_columns(pk: tuple, theta: np.ndarray, second: bool):
     rel, origins, lam = _chain_geometry(lengths, axes, theta)
     bt = np.zeros((nd, p))
     dbt = np.zeros((n, nd, p))
-    ddbt = np.zeros((n, n, nd, p))
+    n2 = n if second else 0
+    ddbt = np.zeros((n2, n2, nd, p))
     df = np.zeros((n, 3))
     dpt = np.zeros((n, 3))
     rl = np.empty(3)
@@ -248,6 +249,79 @@ def thruster_columns(pk: tuple, theta: np.ndarray, second: bool):
                 if b != a:
                     ddbt[b, a, :, t] = ddbt[a, b, :, t]
     return bt, dbt, ddbt
+
+
+@njit(**_JIT)
+def directional_columns(pk: tuple, theta: np.ndarray, v: np.ndarray):
+    """``Bt``, ``dBt`` and ``ddBt[v, v]`` without the full second-derivative tensor.
+
+    :func:`thruster_columns` with ``second=True`` followed by :func:`_along`'s
+    ``ddBt[v, v] = sum_jl v_j v_l ddBt_jl``, bit for bit: the same arithmetic per
+    thruster column, summed in the same (j, l) order; only the terms of the zero
+    entries of ddBt (joints distal to the thruster) are left out, and adding a
+    (signed) zero never changes a sum that starts at +0.
+
+    Returns:
+        ``(Bt, dBt, ddBt[v, v])`` of shapes (6+n, p), (n, 6+n, p), (6+n, p).
+    """
+    lengths, axes, thr_link, thr_wrench = pk[0], pk[1], pk[7], pk[8]
+    n = axes.shape[0]
+    p = thr_link.shape[0]
+    nd = 6 + n
+    rel, origins, lam = _chain_geometry(lengths, axes, theta)
+    bt = np.zeros((nd, p))
+    dbt = np.zeros((n, nd, p))
+    ddbv = np.zeros((nd, p))
+    dd = np.empty((n, n, nd))  # ddBt[:, :, :, t] of one thruster
+    df = np.zeros((n, 3))
+    dpt = np.zeros((n, 3))
+    rl = np.empty(3)
+    f = np.empty(3)
+    pt = np.empty(3)
+    mom = np.empty(3)
+    ddf = np.empty(3)
+    ddp = np.empty(3)
+    tmp = np.empty(3)
+    for t in range(p):
+        link = thr_link[t]
+        beta = thr_wrench[t, :3]
+        _cross(beta, thr_wrench[t, 3:], rl)  # r_perp = beta x (r x beta), |beta| = 1
+        scale = 1.0 / _dot3(beta, beta)
+        for r in range(3):
+            f[r] = rel[link, r, 0] * beta[0] + rel[link, r, 1] * beta[1] + rel[link, r, 2] * beta[2]
+            pt[r] = origins[link, r] + scale * (
+                rel[link, r, 0] * rl[0] + rel[link, r, 1] * rl[1] + rel[link, r, 2] * rl[2]
+            )
+        _cross(pt, f, mom)
+        _moment_rows(bt[:, t], f, mom, lam, origins, link)
+        for j in range(link):  # first derivatives
+            _cross(lam[j], f, df[j])
+            for r in range(3):
+                tmp[r] = pt[r] - origins[j + 1, r]
+            _cross(lam[j], tmp, dpt[j])
+            _cross(dpt[j], f, mom)
+            _cross_add(pt, df[j], mom)
+            _moment_rows(dbt[j, :, t], df[j], mom, lam, origins, j + 1)
+        for a in range(link):  # second derivatives, a <= b < link (zero rows as there)
+            for b in range(a, link):
+                for r in range(nd):
+                    dd[a, b, r] = 0.0
+                _cross(lam[a], df[b], ddf)
+                _cross(lam[a], dpt[b], ddp)
+                _cross(ddp, f, mom)
+                _cross_add(dpt[a], df[b], mom)
+                _cross_add(dpt[b], df[a], mom)
+                _cross_add(pt, ddf, mom)
+                _moment_rows(dd[a, b], ddf, mom, lam, origins, a + 1)
+                if b != a:
+                    dd[b, a, :] = dd[a, b, :]
+        for j in range(link):  # the (j, l) order of _along
+            vj = v[j]
+            for l in range(link):
+                vjl = vj * v[l]
+                for r in range(nd):
+                    ddbv[r, t] += vjl * dd[j, l, r]
+    return bt, dbt, ddbv
 
 
 @njit(**_JIT)
@@ -485,14 +559,28 @@ def _along(dbt: np.ndarray, ddbt: np.ndarray, v: np.ndarray):
 
 
 @njit(**_JIT)
-def _regular_directional(bt, dbt, ddbt, v, low, sigma):
+def _along_first(dbt: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """dBt[v] = sum_j v_j dBt_j, in :func:`_along`'s order. Shape (nd, p)."""
+    n, nd, p = dbt.shape
+    dbv = np.zeros((nd, p))
+    for j in range(n):
+        vj = v[j]
+        for a in range(nd):
+            for b in range(p):
+                dbv[a, b] += vj * dbt[j, a, b]
+    return dbv
+
+
+@njit(**_JIT)
+def _regular_directional(bt, dbt, ddbv, v, low, sigma):
     """Gradient and v^T Hess v: the Hessian formula of :func:`_regular_index` along one v.
 
     By linearity, v^T Hess v is that formula with dBt_j -> dBt[v], ddBt_jl ->
-    ddBt[v, v]; two p-column Cholesky solves instead of (n + 1) p, and no n x n loop.
+    ddBt[v, v] (``ddbv``, from :func:`directional_columns`); two p-column Cholesky
+    solves instead of (n + 1) p, and no n x n loop.
     """
     n, nd, p = dbt.shape
-    dbv, ddbv = _along(dbt, ddbt, v)
+    dbv = _along_first(dbt, v)
     rhs = np.empty((nd, 2 * p))
     rhs[:, :p] = bt
     rhs[:, p:] = dbv
@@ -524,10 +612,10 @@ def actuation_index_directional_kernel(pk: tuple, theta: np.ndarray, v: np.ndarr
     Returns:
         ``(sigma, grad, vHv)``.
     """
-    bt, dbt, ddbt = thruster_columns(pk, theta, True)
+    bt, dbt, ddbv = directional_columns(pk, theta, v)
     low, sigma, regular = _factor(bt)
     if regular:
-        grad, q = _regular_directional(bt, dbt, ddbt, v, low, sigma)
+        grad, q = _regular_directional(bt, dbt, ddbv, v, low, sigma)
         return sigma, grad, q
     sigma, grad = _adjugate_gradient(bt, dbt)
     norm = np.sqrt(np.sum(v * v))
