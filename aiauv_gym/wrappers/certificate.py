@@ -203,24 +203,6 @@ def barrier_values(
 
 
 @njit(**_JIT)
-def barrier_values_ws(
-    x: np.ndarray,
-    pk: tuple,
-    ws: tuple,
-    cws: tuple,
-    ee_offset: float,
-    centers: np.ndarray,
-    clearances: np.ndarray,
-    sigma_min: float,
-    limits: np.ndarray,
-    out: np.ndarray,
-) -> None:
-    """:func:`barrier_values` on reused workspaces (same arithmetic, no allocation)."""
-    _kinematics_ws(x, pk, ws)
-    _barriers_ws(x, pk, ws, cws, ee_offset, centers, clearances, sigma_min, limits, out)
-
-
-@njit(**_JIT)
 def _brake_ws(
     x: np.ndarray,
     pk: tuple,
@@ -289,30 +271,14 @@ def brake_input(
     kinetic energy 0.5 zeta^T M zeta [J] at x. The rollout's own arithmetic (bit for
     bit its brake at the same state).
     """
-    u = np.empty(u_prev.shape[0])
-    unclipped, energy = brake_input_ws(
-        x, pk, dyn.make_workspace(pk), _cert_workspace(pk), gain, u_prev, du_max, u_max, u
-    )
-    return u, unclipped, energy
-
-
-@njit(**_JIT)
-def brake_input_ws(
-    x: np.ndarray,
-    pk: tuple,
-    ws: tuple,
-    cws: tuple,
-    gain: float,
-    u_prev: np.ndarray,
-    du_max: float,
-    u_max: float,
-    u: np.ndarray,
-):
-    """:func:`brake_input` into ``u`` on reused workspaces; returns ``(unclipped, energy)``."""
+    ws = dyn.make_workspace(pk)
+    cws = _cert_workspace(pk)
     dyn.assemble_ws(x, pk, ws)
     dyn.jacobians_ws(pk, ws)
     _actuation_ws(pk, ws, cws)
-    return _brake_ws(x, pk, ws, cws, gain, u_prev, du_max, u_max, u)
+    u = np.empty(u_prev.shape[0])
+    unclipped, energy = _brake_ws(x, pk, ws, cws, gain, u_prev, du_max, u_max, u)
+    return u, unclipped, energy
 
 
 @njit(**_JIT)
@@ -485,83 +451,16 @@ def rollout(
     state after the first period (if it was completed).
     """
     nb = margins.shape[0]
-    m = u0.shape[0]
-    return rollout_ws(
-        x0,
-        u0,
-        dt,
-        n_sub,
-        method,
-        pk,
-        ee_offset,
-        centers,
-        clearances,
-        sigma_min,
-        limits,
-        margins,
-        gain,
-        tail_factor,
-        du_max,
-        u_max,
-        max_steps,
-        plan,
-        period_min,
-        x_next,
-        dyn.make_workspace(pk),
-        _cert_workspace(pk),
-        np.empty((2, nb)),
-        np.empty((2, x0.shape[0])),
-        np.empty((2, m)),
-    )
-
-
-@njit(**_JIT)
-def rollout_ws(
-    x0: np.ndarray,
-    u0: np.ndarray,
-    dt: float,
-    n_sub: int,
-    method: int,
-    pk: tuple,
-    ee_offset: float,
-    centers: np.ndarray,
-    clearances: np.ndarray,
-    sigma_min: float,
-    limits: np.ndarray,
-    margins: np.ndarray,
-    gain: float,
-    tail_factor: float,
-    du_max: float,
-    u_max: float,
-    max_steps: int,
-    plan: np.ndarray,
-    period_min: np.ndarray,
-    x_next: np.ndarray,
-    ws: tuple,
-    cws: tuple,
-    bvec: np.ndarray,
-    xs: np.ndarray,
-    us: np.ndarray,
-):
-    """:func:`rollout` on reused scratch (no allocation).
-
-    ``ws`` and ``cws`` are the model's and the certificate's workspaces, ``bvec``
-    (2, nb), ``xs`` (2, state size) and ``us`` (2, m) scratch rows. Every kernel writes
-    the scratch entries it reads, or leaves the constant ones (J_0, the joint columns
-    of B, the poses' last rows) alone, so a reused workspace gives the fresh one's
-    result bit for bit (``tests/test_safety_filter.py``).
-    """
-    nb = margins.shape[0]
     k = centers.shape[0]
     h = dt / n_sub
-    vals = bvec[0, :nb]
-    gaps = bvec[1, :nb]
-    x = xs[0]
-    xn = xs[1]
-    x[:] = x0
-    u = us[0]
-    u_next = us[1]
-    u[:] = u0
+    ws = dyn.make_workspace(pk)
+    cws = _cert_workspace(pk)
+    vals = np.empty(nb)
+    gaps = np.empty(nb)
+    x = x0.copy()
+    xn = np.empty(x.shape[0])
+    u = u0.copy()
+    u_next = np.empty(u.shape[0])
     dyn.assemble_ws(x, pk, ws)
     dyn.factor_ws(ws)
     lowest = np.inf
@@ -649,11 +548,6 @@ class BackupCertifier:
         self._plan = np.zeros((self.max_steps, model.n_inputs))
         self._period_min = np.zeros(self.max_steps)
         self._x_next = np.zeros(model.n_state)
-        # scratch reused by every rollout, brake and barrier evaluation (allocation-free)
-        self._ws = dyn.make_workspace(self._pk)
-        self._cws = _cert_workspace(self._pk)
-        self._xs = np.empty((2, model.n_state))
-        self._us = np.empty((2, model.n_inputs))
         self._last_ok: tuple | None = None
         self.set_obstacles(env.obstacles, env.obstacle_margin)
 
@@ -672,7 +566,6 @@ class BackupCertifier:
                 np.full(2 * n, by_kind.get("joint_limits", 0.0)),
             ]
         )
-        self._bvec = np.empty((2, self._margins.shape[0]))
 
     @property
     def margins(self) -> np.ndarray:
@@ -694,8 +587,8 @@ class BackupCertifier:
         if self._plan.shape[0] != self.max_steps:  # max_steps changed after construction
             self._plan = np.zeros((self.max_steps, self._plan.shape[1]))
             self._period_min = np.zeros(self.max_steps)
-        code, lowest, steps = rollout_ws(
-            np.asarray(x, dtype=np.float64),
+        code, lowest, steps = rollout(
+            x,
             u,
             self._dt,
             self._n_sub,
@@ -715,11 +608,6 @@ class BackupCertifier:
             self._plan,
             self._period_min,
             self._x_next,
-            self._ws,
-            self._cws,
-            self._bvec,
-            self._xs,
-            self._us,
         )
         done = steps > 1 or code in (0, 2)  # the first period was completed
         result = Certificate(
@@ -786,28 +674,22 @@ class BackupCertifier:
 
     def brake(self, x: np.ndarray, u_prev: np.ndarray) -> np.ndarray:
         """The brake input at state ``x`` after ``u_prev`` (inside the box)."""
-        u = np.empty(self._us.shape[1])
-        brake_input_ws(
+        u, *_ = brake_input(
             np.asarray(x, dtype=np.float64),
             self._pk,
-            self._ws,
-            self._cws,
             self.brake_rate,
             np.asarray(u_prev, dtype=np.float64),
             self._du_max,
             self._u_max,
-            u,
         )
         return u
 
     def barrier_values(self, x: np.ndarray) -> np.ndarray:
         """The env's barrier values at x, computed by the certificate's kernel."""
         vals = np.empty(self._margins.shape[0])
-        barrier_values_ws(
-            np.asarray(x, dtype=np.float64),
+        barrier_values(
+            x,
             self._pk,
-            self._ws,
-            self._cws,
             self._ee_offset,
             self._centers,
             self._clear,
