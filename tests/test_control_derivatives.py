@@ -166,3 +166,33 @@ def test_actuation_barrier_values_shortcut_equals_its_full_output():
     for _ in range(5):
         ctx = build_context(model, _random_state(model, rng))
         np.testing.assert_allclose(barrier.values(ctx), barrier.output(ctx).h, atol=1e-12)
+
+
+@pytest.mark.parametrize("current", [False, True])
+def test_compiled_context_is_the_model_methods_bit_for_bit(current):
+    """build_context (one compiled call) equals its definition by the model's methods."""
+    from aiauv_gym.control.context import _ee_from_head
+
+    model = AIAUV(VehicleParams.chain(5)) if current else AIAUV()
+    if current:
+        model.set_current([0.3, -0.1, 0.05])
+    rng = np.random.default_rng(12)
+    for _ in range(10):
+        x = _random_state(model, rng)
+        ctx = build_context(model, x, 0.5)
+        terms = model.terms(x)
+        nc = model.n_config
+        _, acc = model.link_twists(x[7:nc], x[nc:])
+        offset = float(model.params.link_lengths[-1])
+        jac_e = _ee_from_head(terms.link_jacobians[-1], offset)
+        head = terms.link_poses[-1]
+        for got, ref in zip(ctx.terms, terms, strict=True):
+            assert np.array_equal(got, ref)
+        assert np.array_equal(ctx.x, x) and ctx.t == 0.5
+        assert np.array_equal(ctx.theta, x[7:nc]) and np.array_equal(ctx.zeta, x[nc:])
+        assert np.array_equal(ctx.base_rotation, terms.link_poses[0, :3, :3])
+        assert np.array_equal(ctx.ee_position, head[:3, 3] + offset * head[:3, 0])
+        assert np.array_equal(ctx.ee_rotation, head[:3, :3])
+        assert np.array_equal(ctx.ee_jacobian, jac_e)
+        assert np.array_equal(ctx.ee_twist, jac_e @ x[nc:])
+        assert np.array_equal(ctx.ee_bias_acc, _ee_from_head(acc[-1], offset))

@@ -19,8 +19,11 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 
 from aiauv_gym.model import AIAUV, DynamicsTerms
+from aiauv_gym.model import dynamics as dyn
+from aiauv_gym.model import kinematics as kin
 
 
 class ControlContext(NamedTuple):
@@ -70,26 +73,63 @@ def _ee_from_head(vec: np.ndarray, offset: float) -> np.ndarray:
     return out
 
 
+@njit(cache=True, nogil=True)
+def _shift_to_ee(vec, offset):  # pragma: no cover - compiled
+    """:func:`_ee_from_head` (same arithmetic), compiled."""
+    out = vec.copy()
+    out[1] += offset * vec[5]
+    out[2] -= offset * vec[4]
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _context_kernel(x, pk, offset):  # pragma: no cover - compiled
+    """Everything :func:`build_context` computes but ``J_e zeta``, in one compiled call.
+
+    The arithmetic of :meth:`AIAUV.terms` (:func:`~aiauv_gym.model.dynamics.control_terms`),
+    :meth:`AIAUV.link_twists` and :func:`_ee_from_head`, so the context is the same
+    bit for bit (``tests/test_control_derivatives.py``).
+    """
+    m, bias, b, drift, gain, jac, poses = dyn.control_terms(x, pk)
+    n = pk[1].shape[0]
+    rots = kin.joint_rotations(pk[1], x[7 : 7 + n].copy())
+    _, acc = kin.link_twists(pk[0], pk[1], rots, x[7 + n :].copy())
+    head = poses[n]
+    ee_position = head[:3, 3] + offset * head[:3, 0]
+    return (
+        m,
+        bias,
+        b,
+        drift,
+        gain,
+        jac,
+        poses,
+        poses[0, :3, :3].copy(),
+        ee_position,
+        head[:3, :3].copy(),
+        _shift_to_ee(jac[n], offset),
+        _shift_to_ee(acc[n], offset),
+    )
+
+
 def build_context(model: AIAUV, x: np.ndarray, t: float = 0.0) -> ControlContext:
     """Evaluate the model and the end-effector kinematics once at state ``x``."""
     x = model.check_state(x)
-    terms = model.terms(x)
+    *terms, base_rot, ee_pos, ee_rot, jac_e, ee_bias = _context_kernel(
+        x, model._pk, model._ee_offset
+    )
     nc = model.n_config
-    theta, zeta = x[7:nc], x[nc:]
-    _, acc = model.link_twists(theta, zeta)
-    offset = float(model.params.link_lengths[-1])
-    jac_e = _ee_from_head(terms.link_jacobians[-1], offset)
-    head = terms.link_poses[-1]
+    zeta = x[nc:]
     return ControlContext(
         x=x,
         t=float(t),
-        theta=theta,
+        theta=x[7:nc],
         zeta=zeta,
-        base_rotation=np.ascontiguousarray(terms.link_poses[0, :3, :3]),
-        terms=terms,
-        ee_position=head[:3, 3] + offset * head[:3, 0],
-        ee_rotation=np.ascontiguousarray(head[:3, :3]),
+        base_rotation=base_rot,
+        terms=DynamicsTerms(*terms),
+        ee_position=ee_pos,
+        ee_rotation=ee_rot,
         ee_jacobian=jac_e,
         ee_twist=jac_e @ zeta,
-        ee_bias_acc=_ee_from_head(acc[-1], offset),
+        ee_bias_acc=ee_bias,
     )
