@@ -320,7 +320,7 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
         x = base.feedback_state if hasattr(base, "feedback_state") else base.state
         u_prev = base.last_input
         cert = self.certifier
-        margins = self._margin_floor(cert.barrier_values(x))
+        margins = self._step_margins(x)
         rollouts = 1
         result = cert.certify(x, u_rl, margins)
         qp_status = None
@@ -354,6 +354,18 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
             if result.ok:  # safe unless another disturbance comes first
                 return self._decision(brake, 4, result, rollouts, qp_status)
         return self._decision(brake, 5, result, rollouts, qp_status)
+
+    def _step_margins(self, x: np.ndarray) -> np.ndarray:
+        """This step's margins: :meth:`_margin_floor` of the barrier values at x.
+
+        Without margins (Reach) the floor is zero whatever the barriers are, so their
+        values are not needed.
+        """
+        full = self.certifier.margins
+        if not np.any(full > 0.0):
+            self._floor = full
+            return full
+        return self._margin_floor(self.certifier.barrier_values(x))
 
     def _margin_floor(self, h: np.ndarray) -> np.ndarray:
         """The margins of this step: the full ones, or a floor below them after a kick.
