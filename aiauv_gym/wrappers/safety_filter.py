@@ -79,7 +79,14 @@ from aiauv_gym.control.barriers import (
     RateAwareECBF,
     SphereObstacleBarrier,
 )
-from aiauv_gym.control.hierarchy import BarrierRow, HierarchicalQP, Level, LevelShape, Objective
+from aiauv_gym.control.hierarchy import (
+    BarrierRow,
+    HardBarrierLevel,
+    HierarchicalQP,
+    Level,
+    LevelShape,
+    Objective,
+)
 from aiauv_gym.control.qp import DEFAULT_BACKEND
 from aiauv_gym.errors import ConfigurationError, InputShapeError, NonFiniteError
 from aiauv_gym.wrappers.certificate import (
@@ -313,7 +320,7 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
         x = base.feedback_state if hasattr(base, "feedback_state") else base.state
         u_prev = base.last_input
         cert = self.certifier
-        margins = self._margin_floor(cert.barrier_values(x))
+        margins = self._step_margins(x)
         rollouts = 1
         result = cert.certify(x, u_rl, margins)
         qp_status = None
@@ -347,6 +354,18 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
             if result.ok:  # safe unless another disturbance comes first
                 return self._decision(brake, 4, result, rollouts, qp_status)
         return self._decision(brake, 5, result, rollouts, qp_status)
+
+    def _step_margins(self, x: np.ndarray) -> np.ndarray:
+        """This step's margins: :meth:`_margin_floor` of the barrier values at x.
+
+        Without margins (Reach) the floor is zero whatever the barriers are, so their
+        values are not needed.
+        """
+        full = self.certifier.margins
+        if not np.any(full > 0.0):
+            self._floor = full
+            return full
+        return self._margin_floor(self.certifier.barrier_values(x))
 
     def _margin_floor(self, h: np.ndarray) -> np.ndarray:
         """The margins of this step: the full ones, or a floor below them after a kick.
@@ -400,11 +419,15 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
         # no warm start survives a solve, so a seed (or a pickle) fixes the rollout
         # bit for bit
         self._qp.reset()
-        res = self._qp.solve(levels, obj, u_prev)
-        if res.rung > 0:
-            return None, res.status
+        if len(levels) == 1 and isinstance(levels[0], HardBarrierLevel):
+            u, status = self._qp.solve_hard_level(levels[0].a, levels[0].b, obj, u_prev)
+        else:
+            res = self._qp.solve(levels, obj, u_prev)
+            u, status = (res.u if res.rung == 0 else None), res.status
+        if u is None:
+            return None, status
         lo, hi = base.input_box()
-        return np.minimum(np.maximum(res.u, lo), hi), res.status
+        return np.minimum(np.maximum(u, lo), hi), status
 
     # ------------------------------------------------------------- internals
     def rows(self, ctx, u_prev: np.ndarray) -> list[list[BarrierRow]]:
@@ -420,9 +443,17 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
         barriers = self.filter_barriers()
         if self.barrier_model == "ecbf":
             return [b.rows(ctx) for b in barriers]
-        flat = self._rate_aware.rows(barriers, ctx, u_prev)
-        sizes = np.cumsum([0] + [b.size for b in barriers])
-        return [flat[i:j] for i, j in zip(sizes[:-1], sizes[1:], strict=True)]
+        a, b = self._rate_aware.stacked_rows(barriers, ctx, u_prev)
+        out, k = [], 0
+        for barrier in barriers:
+            out.append(
+                [
+                    BarrierRow(a[k + i], float(b[k + i]), barrier.slack_weight, barrier.names[i])
+                    for i in range(barrier.size)
+                ]
+            )
+            k += barrier.size
+        return out
 
     def filter_barriers(self) -> list[Barrier]:
         """The tightened barriers the filter enforces, same names as the env's."""
@@ -449,7 +480,21 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
         out.append(JointLimitBarriers(limits, gains=g))
         return out
 
-    def _levels(self, barriers: list[Barrier], ctx, u_prev: np.ndarray) -> list[Level]:
+    def _levels(
+        self, barriers: list[Barrier], ctx, u_prev: np.ndarray
+    ) -> list[Level | HardBarrierLevel]:
+        if self.barrier_model == "rate_aware":
+            # the rows as arrays (one compiled kernel), straight into the QP: the filter's
+            # barriers are all hard, the obstacles first (level 1 when hierarchical)
+            a, b = self._rate_aware.stacked_rows(barriers, ctx, u_prev)
+            names = tuple(name for barrier in barriers for name in barrier.names)
+            k = sum(isinstance(barrier, SphereObstacleBarrier) for barrier in barriers)
+            if self.mode == "single" or k == 0 or k == len(b):
+                return [HardBarrierLevel(a, b, names)]
+            return [
+                HardBarrierLevel(a[:k], b[:k], names[:k]),
+                HardBarrierLevel(a[k:], b[k:], names[k:]),
+            ]
         groups: list[list] = [[], []]
         for barrier, rows in zip(barriers, self.rows(ctx, u_prev), strict=True):
             group = 0 if isinstance(barrier, SphereObstacleBarrier) else 1
