@@ -59,6 +59,23 @@ def test_env_pickles_and_continues_identically():
     assert np.array_equal(env.step(a)[0], clone.step(a)[0])
 
 
+@pytest.mark.parametrize("mode", ["task", "task_rates"])
+def test_task_mode_env_pickles_mid_episode_and_continues(mode):
+    env = gym.make(IDS[0], action_mode=mode)
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, (40, 6)).astype(np.float32)
+    for a in actions[:10]:
+        env.step(a)
+    clone = pickle.loads(pickle.dumps(env))
+    for a in actions[10:]:
+        o1, r1, *_ = env.step(a)
+        o2, r2, *_ = clone.step(a)
+        # the clone's QPs start cold: equal to the solver's tolerance, not bit for bit
+        np.testing.assert_allclose(o2, o1, rtol=1e-6, atol=1e-7)
+        assert r2 == pytest.approx(r1, rel=1e-6, abs=1e-7)
+
+
 @pytest.mark.parametrize("env_id", IDS)
 @pytest.mark.parametrize("mode", ACTION_MODES)
 def test_reward_is_sum_of_terms(env_id, mode):

@@ -211,13 +211,26 @@ class TaskAction(ActionInterface):
             for i, (c, r) in enumerate(env.obstacles)
         ]
         tasks = self._static._replace(barriers=[*spheres, *self._static.barriers])
-        kwargs = {"u_max": env.input_limit, "du_max": env.du_max}
         self._tasks = tasks
-        self._nominal = hierarchical_controller(env.model, tasks._replace(barriers=[]), **kwargs)
-        self._ctrl = hierarchical_controller(env.model, tasks, **kwargs) if self.barriers else None
+        self._build()
         tasks.base_position.set_reference(env.feedback_state[:3])
         self._key = None
         self._last = {}
+
+    def _build(self) -> None:
+        """The two QP controllers (without and with the barriers) of ``self._tasks``."""
+        env, tasks = self.env, self._tasks
+        kwargs = {"u_max": env.input_limit, "du_max": env.du_max}
+        self._nominal = hierarchical_controller(env.model, tasks._replace(barriers=[]), **kwargs)
+        self._ctrl = hierarchical_controller(env.model, tasks, **kwargs) if self.barriers else None
+
+    def __getstate__(self) -> dict[str, Any]:
+        # the QP solvers hold unpicklable solver objects: rebuilt on the next step, from
+        # the pickled tasks (references and set-points kept); they start cold, so the
+        # copy follows the original to the QP's tolerance, not bit for bit
+        state = self.__dict__.copy()
+        state["_ctrl"] = state["_nominal"] = None
+        return state
 
     def setpoint(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Position [m] and attitude quaternion set-points for a clipped action."""
@@ -239,8 +252,10 @@ class TaskAction(ActionInterface):
         key = (env.step_count, a.tobytes())
         if key == self._key:
             return self._last["u_cmd"].copy(), self._last["u"].copy()
-        if self._nominal is None:
+        if self._tasks is None:
             self.reset()
+        elif self._nominal is None:  # unpickled
+            self._build()
         p_sp, q_sp = self.setpoint(a)
         self._tasks.ee_position.set_reference(p_sp)
         self._tasks.ee_attitude.set_reference(q_sp)
