@@ -29,7 +29,12 @@ echo "$(wc -l < "$jobs_file") training runs to do, $JOBS at a time"
 xargs -P "$JOBS" -I{} bash -c '{}' < "$jobs_file"
 rm -f "$jobs_file"
 runs=()
-for s in $SEEDS; do runs+=(--run "$RUNS/ppo_filter_s$s" --run "$RUNS/ppo_nofilter_s$s" --run "$RUNS/ppo_lag_nofilter_s$s"); done
-$PY -m baselines.evaluate --episodes 20 --action-mode task_rates "${runs[@]}" --out "$RUNS/evaluation"
+for s in $SEEDS; do runs+=(--run "$RUNS/ppo_nofilter_s$s"); done
+# the unfiltered runs with and without the safety ("filtered at deployment"), beside
+# the reference controller, zero and random actions on the same 20 episodes
+$PY -m baselines.evaluate --episodes 20 --action-mode task_rates --skip reference_n_task linear \
+  "${runs[@]}" --out "$RUNS/deployment" > "$RUNS/deployment.md"
 $PY scripts/plot_training.py "$RUNS"/ppo_filter_s* "$RUNS"/ppo_nofilter_s* "$RUNS"/ppo_lag_nofilter_s* \
-  --out docs/figures/training_curves.png
+  --out docs/figures/training_curves.png > "$RUNS/training.md"
+$PY scripts/safety_tables.py --doc docs/results.md README.md \
+  --markdown training="$RUNS/training.md" --markdown deployment="$RUNS/deployment.md"

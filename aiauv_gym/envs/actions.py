@@ -398,6 +398,10 @@ class TaskRateAction(TaskAction):
         return np.concatenate([r_t @ (self._p_sp - target.position), r_t @ att])
 
 
+TASK_STEP_DEFAULTS = {"task": (0.1, 0.2), "task_rates": (0.01, 0.02)}
+"""Default (position [m], attitude [rad]) step of each task mode at ``a = 1``."""
+
+
 def make_action_interface(
     env: Any,
     mode: str,
@@ -416,19 +420,11 @@ def make_action_interface(
         return ActionInterface(env)
     if mode == "input_rates":
         return InputRateAction(env)
-    if mode == "task":
-        return TaskAction(
-            env,
-            0.1 if task_position_step is None else task_position_step,
-            0.2 if task_attitude_step is None else task_attitude_step,
-            task_barriers,
-        )
-    if mode == "task_rates":
-        return TaskRateAction(
-            env,
-            0.01 if task_position_step is None else task_position_step,
-            0.02 if task_attitude_step is None else task_attitude_step,
-            task_barriers,
-            task_leash,
-        )
+    if mode in TASK_STEP_DEFAULTS:
+        pos, att = TASK_STEP_DEFAULTS[mode]
+        pos = pos if task_position_step is None else task_position_step
+        att = att if task_attitude_step is None else task_attitude_step
+        if mode == "task":
+            return TaskAction(env, pos, att, task_barriers)
+        return TaskRateAction(env, pos, att, task_barriers, task_leash)
     raise ConfigurationError(f"action_mode must be one of {ACTION_MODES}, got {mode!r}")
