@@ -311,8 +311,13 @@ def main(argv: list[str] | None = None) -> Path:
     torch.set_num_threads(max(1, args.torch_threads))
     hp_file = args.hyperparams or ROOT / "hyperparams" / f"{args.algo}.yml"
     hp = load_hyperparams(hp_file, args.env_id)
-    # the yml's env_kwargs (the recommended interface), overridden key by key by the CLI's
-    args.env_kwargs = {**env_kwargs_of(hp), **args.env_kwargs}
+    # the yml's env_kwargs (the recommended interface), overridden key by key by the
+    # CLI's; a CLI action_mode other than the yml's drops them (they belong to its mode)
+    recommended = env_kwargs_of(hp)
+    mode = args.env_kwargs.get("action_mode")
+    if mode is not None and mode != recommended.get("action_mode"):
+        recommended = {}
+    args.env_kwargs = {**recommended, **args.env_kwargs}
     timesteps = int(args.timesteps or hp.get("n_timesteps", 300_000))
     n_envs = int(args.n_envs or hp.get("n_envs", 1))
     tag = f"{args.algo}_{'filter' if args.filter else 'nofilter'}_s{args.seed}"

@@ -100,9 +100,25 @@ def test_tiny_budget_writes_a_valid_summary(tmp_path, algo, flags):
     assert s["filter"] == ("--filter" in flags)
     assert s["eval_filter"] == ("--filter" in flags or "--eval-filter" in flags)
     assert s["eval_seeds"][0] == 100_000  # apart from the training seeds 3, 4, ...
-    if "--filter" in flags and s["action_mode"] == "task":
+    if "--filter" in flags:
         assert s["training_violations"] == 0  # the QP's barriers hold during training
     assert (s["lagrange_multiplier"] is not None) == (algo == "ppo_lag")
+
+
+def test_yml_env_kwargs_apply_unless_the_cli_picks_another_action_mode(tmp_path):
+    hp = train.load_hyperparams(ROOT / "hyperparams" / "ppo.yml", "aiauv_gym/AIAUVReach-v1")
+    recommended = train.env_kwargs_of(hp)
+    assert recommended["action_mode"] == "task_rates" and recommended["observation_blocks"]
+    base = ["--seed", "3", "--timesteps", "64", "--n-envs", "1", "--episode-steps", "8"]
+    base += ["--eval-episodes", "1", "--no-progress", "--quick", "--no-reference"]
+    cases = {
+        "{}": recommended,
+        '{"task_leash": [0.05, 0.1]}': {**recommended, "task_leash": [0.05, 0.1]},
+        '{"action_mode": "inputs"}': {"action_mode": "inputs"},
+    }
+    for i, (cli, expected) in enumerate(cases.items()):
+        out = train.main([*base, "--env-kwargs", cli, "--out", str(tmp_path / str(i))])
+        assert json.loads((out / "summary.json").read_text())["env_kwargs"] == expected
 
 
 def test_episode_cost_is_the_sum_over_the_episode_not_the_last_step(tmp_path):
