@@ -211,6 +211,7 @@ class LinearTaskPolicy:
         err = np.concatenate([obs[..., self._pos], obs[..., self._att]], axis=-1)
         return np.clip(-self.gain * err, -1.0, 1.0).astype(np.float32), state
 
+
 def _unwrapped(env: Any) -> Any:
     """The base AIAUV env of an env, a wrapper or a VecEnv (its first env)."""
     if hasattr(env, "unwrapped") and hasattr(env.unwrapped, "observation_structure"):
