@@ -185,6 +185,45 @@ def _moment_rows(
 
 
 @njit(**_JIT)
+def _first_order(t, link, thr_wrench, rel, origins, lam, bt, dbt, df, dpt, rl, f, pt, mom, tmp):
+    """Thruster t's column of Bt and its first joint derivatives (dbt[:link, :, t]).
+
+    Leaves the thruster's force ``f`` and point ``pt`` (base frame) and their first
+    derivatives ``df[j]``, ``dpt[j]`` in the work arrays for :func:`_second_order`.
+    """
+    beta = thr_wrench[t, :3]
+    _cross(beta, thr_wrench[t, 3:], rl)  # r_perp = beta x (r x beta), |beta| = 1
+    scale = 1.0 / _dot3(beta, beta)
+    for r in range(3):
+        f[r] = rel[link, r, 0] * beta[0] + rel[link, r, 1] * beta[1] + rel[link, r, 2] * beta[2]
+        pt[r] = origins[link, r] + scale * (
+            rel[link, r, 0] * rl[0] + rel[link, r, 1] * rl[1] + rel[link, r, 2] * rl[2]
+        )
+    _cross(pt, f, mom)
+    _moment_rows(bt[:, t], f, mom, lam, origins, link)
+    for j in range(link):  # first derivatives
+        _cross(lam[j], f, df[j])
+        for r in range(3):
+            tmp[r] = pt[r] - origins[j + 1, r]
+        _cross(lam[j], tmp, dpt[j])
+        _cross(dpt[j], f, mom)
+        _cross_add(pt, df[j], mom)
+        _moment_rows(dbt[j, :, t], df[j], mom, lam, origins, j + 1)
+
+
+@njit(**_JIT)
+def _second_order(a, b, lam, origins, f, pt, df, dpt, ddf, ddp, mom, dst):
+    """The (a, b) second joint derivative of the thruster's column into ``dst``."""
+    _cross(lam[a], df[b], ddf)
+    _cross(lam[a], dpt[b], ddp)
+    _cross(ddp, f, mom)
+    _cross_add(dpt[a], df[b], mom)
+    _cross_add(dpt[b], df[a], mom)
+    _cross_add(pt, ddf, mom)
+    _moment_rows(dst, ddf, mom, lam, origins, a + 1)
+
+
+@njit(**_JIT)
 def thruster_columns(pk: tuple, theta: np.ndarray, second: bool):
     """Thruster columns of B and their exact joint-angle derivatives.
 
@@ -217,35 +256,12 @@ def thruster_columns(pk: tuple, theta: np.ndarray, second: bool):
     tmp = np.empty(3)
     for t in range(p):
         link = thr_link[t]
-        beta = thr_wrench[t, :3]
-        _cross(beta, thr_wrench[t, 3:], rl)  # r_perp = beta x (r x beta), |beta| = 1
-        scale = 1.0 / _dot3(beta, beta)
-        for r in range(3):
-            f[r] = rel[link, r, 0] * beta[0] + rel[link, r, 1] * beta[1] + rel[link, r, 2] * beta[2]
-            pt[r] = origins[link, r] + scale * (
-                rel[link, r, 0] * rl[0] + rel[link, r, 1] * rl[1] + rel[link, r, 2] * rl[2]
-            )
-        _cross(pt, f, mom)
-        _moment_rows(bt[:, t], f, mom, lam, origins, link)
-        for j in range(link):  # first derivatives
-            _cross(lam[j], f, df[j])
-            for r in range(3):
-                tmp[r] = pt[r] - origins[j + 1, r]
-            _cross(lam[j], tmp, dpt[j])
-            _cross(dpt[j], f, mom)
-            _cross_add(pt, df[j], mom)
-            _moment_rows(dbt[j, :, t], df[j], mom, lam, origins, j + 1)
+        _first_order(t, link, thr_wrench, rel, origins, lam, bt, dbt, df, dpt, rl, f, pt, mom, tmp)
         if not second:
             continue
         for a in range(link):  # second derivatives, a <= b < link
             for b in range(a, link):
-                _cross(lam[a], df[b], ddf)
-                _cross(lam[a], dpt[b], ddp)
-                _cross(ddp, f, mom)
-                _cross_add(dpt[a], df[b], mom)
-                _cross_add(dpt[b], df[a], mom)
-                _cross_add(pt, ddf, mom)
-                _moment_rows(ddbt[a, b, :, t], ddf, mom, lam, origins, a + 1)
+                _second_order(a, b, lam, origins, f, pt, df, dpt, ddf, ddp, mom, ddbt[a, b, :, t])
                 if b != a:
                     ddbt[b, a, :, t] = ddbt[a, b, :, t]
     return bt, dbt, ddbt
@@ -284,35 +300,12 @@ def directional_columns(pk: tuple, theta: np.ndarray, v: np.ndarray):
     tmp = np.empty(3)
     for t in range(p):
         link = thr_link[t]
-        beta = thr_wrench[t, :3]
-        _cross(beta, thr_wrench[t, 3:], rl)  # r_perp = beta x (r x beta), |beta| = 1
-        scale = 1.0 / _dot3(beta, beta)
-        for r in range(3):
-            f[r] = rel[link, r, 0] * beta[0] + rel[link, r, 1] * beta[1] + rel[link, r, 2] * beta[2]
-            pt[r] = origins[link, r] + scale * (
-                rel[link, r, 0] * rl[0] + rel[link, r, 1] * rl[1] + rel[link, r, 2] * rl[2]
-            )
-        _cross(pt, f, mom)
-        _moment_rows(bt[:, t], f, mom, lam, origins, link)
-        for j in range(link):  # first derivatives
-            _cross(lam[j], f, df[j])
-            for r in range(3):
-                tmp[r] = pt[r] - origins[j + 1, r]
-            _cross(lam[j], tmp, dpt[j])
-            _cross(dpt[j], f, mom)
-            _cross_add(pt, df[j], mom)
-            _moment_rows(dbt[j, :, t], df[j], mom, lam, origins, j + 1)
+        _first_order(t, link, thr_wrench, rel, origins, lam, bt, dbt, df, dpt, rl, f, pt, mom, tmp)
         for a in range(link):  # second derivatives, a <= b < link (zero rows as there)
             for b in range(a, link):
                 for r in range(nd):
                     dd[a, b, r] = 0.0
-                _cross(lam[a], df[b], ddf)
-                _cross(lam[a], dpt[b], ddp)
-                _cross(ddp, f, mom)
-                _cross_add(dpt[a], df[b], mom)
-                _cross_add(dpt[b], df[a], mom)
-                _cross_add(pt, ddf, mom)
-                _moment_rows(dd[a, b], ddf, mom, lam, origins, a + 1)
+                _second_order(a, b, lam, origins, f, pt, df, dpt, ddf, ddp, mom, dd[a, b])
                 if b != a:
                     dd[b, a, :] = dd[a, b, :]
         for j in range(link):  # the (j, l) order of _along
