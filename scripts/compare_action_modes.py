@@ -27,15 +27,6 @@ register_envs()
 ENV = "aiauv_gym/AIAUVReach-v1"
 
 
-def obs_slices(env: gym.Env) -> dict[str, slice]:
-    """Name -> slice of the observation blocks."""
-    out, start = {}, 0
-    for name, size in env.unwrapped.observation_structure.items():
-        out[name] = slice(start, start + size)
-        start += size
-    return out
-
-
 def make(mode: str, safe: bool, steps: int) -> gym.Env:
     """The Reach env in ``mode``; ``safe``: filter (input modes) or QP barriers (task)."""
     kwargs = {"action_mode": mode, "max_episode_steps": steps}
