@@ -69,9 +69,59 @@ def test_certificate_predicts_the_env_bit_for_bit():
     for _ in range(15):
         x = base.state
         *_, info = env.step(rng.uniform(-1, 1, 15).astype(np.float32))
-        predicted = env.certifier.predict(x, info["safety"]["applied_input"])
+        u = info["safety"]["applied_input"]
+        predicted = env.certifier.predict(x, u)
         assert np.array_equal(predicted, base.state)
-        assert np.array_equal(info["applied_input"], info["safety"]["applied_input"])
+        # the env's own integrator (a fresh call: no prediction handed over)
+        assert np.array_equal(base.model.step(x, u, base.dt), predicted)
+        assert np.array_equal(info["applied_input"], u)
+
+
+def test_handing_the_certified_period_to_the_env_changes_nothing(monkeypatch):
+    # the env reuses the certificate's first period instead of integrating it again:
+    # the closed loop must be the one where it integrates, bit for bit
+    import aiauv_gym.model.vehicle as vehicle
+
+    integrate = vehicle.integ.integrate
+
+    def run(share: bool):
+        env = make()
+        if not share:
+            monkeypatch.setattr(env.certifier, "share_prediction", lambda *a: False)
+        env.reset(seed=5)
+        calls = []
+        monkeypatch.setattr(vehicle.integ, "integrate", lambda *a: calls.append(1) or integrate(*a))
+        rng, states = np.random.default_rng(5), []
+        for _ in range(80):
+            env.step(rng.uniform(-1, 1, 15).astype(np.float32))
+            states.append(env.unwrapped.state)
+        monkeypatch.setattr(vehicle.integ, "integrate", integrate)
+        return np.array(states), len(calls)
+
+    shared, integrated = run(True)
+    plain, integrated_plain = run(False)
+    assert np.array_equal(shared, plain)
+    assert integrated_plain == 80 and integrated < 8  # the env integrated rarely
+
+
+def test_remember_step_is_used_only_for_its_own_arguments():
+    from aiauv_gym.model import AIAUV
+
+    model = AIAUV(max_substep=0.025)
+    x = model.initial_state()
+    x[model.n_config] = 0.2  # surge
+    u = np.linspace(-5, 5, model.n_inputs)
+    truth = model.step(x, u, 0.1)
+    fake = truth + 1.0  # not the model's answer: shows whether the memo was used
+    model.remember_step(x, u, 0.1, fake)
+    assert np.array_equal(model.step(x, u, 0.1), fake)
+    assert np.array_equal(model.step(x, u, 0.1), truth)  # one entry, used once
+    for args in ((x, u + 1e-12, 0.1), (x * (1 + 1e-12), u, 0.1), (x, u, 0.05)):
+        model.remember_step(x, u, 0.1, fake)
+        assert not np.array_equal(model.step(*args), fake)
+    model.remember_step(x, u, 0.1, fake)
+    model.set_current([0.1, 0.0, 0.0])  # the model changed: the entry is void
+    assert not np.array_equal(model.step(x, u, 0.1), fake)
 
 
 def test_brake_continuation_is_the_fresh_rollout_bit_for_bit():
@@ -90,6 +140,8 @@ def test_brake_continuation_is_the_fresh_rollout_bit_for_bit():
             assert cont.min_barrier == fresh.min_barrier and cont.reason == fresh.reason
             assert np.array_equal(cont.plan, fresh.plan)
             assert np.array_equal(cont.period_margins, fresh.period_margins)
+            assert np.array_equal(cont.states, fresh.states)
+            assert np.array_equal(cont.next_state, fresh.next_state)
             reused += 1
         *_, info = env.step(rng.uniform(-1, 1, 15).astype(np.float32))
         assert info["safety"]["certified"]

@@ -101,6 +101,7 @@ class AIAUV:
         self._pk = dyn.pack_params(self.params)
         self._method = integ.INTEGRATORS.index(integrator)
         self._ee_offset = float(self.params.link_lengths[-1])
+        self._memo: tuple | None = None
         if current is not None:
             self.set_current(current)
 
@@ -121,6 +122,7 @@ class AIAUV:
             NonFiniteError: If it has NaN or infinite entries.
         """
         self._pk[dyn.CURRENT][:] = as_vector(velocity, 3, "current velocity")
+        self._memo = None
 
     # ----------------------------------------------------------------- sizes
     @property
@@ -336,8 +338,16 @@ class AIAUV:
         """
         if not (dt > 0 and math.isfinite(dt)):
             raise ConfigurationError(f"dt must be positive and finite, got {dt}")
-        n_sub = max(1, math.ceil(dt / self.max_substep - 1e-9))
+        n_sub = self.substeps(dt)
         x, u = self.check_state(x), self._check_input(u)
+        memo, self._memo = self._memo, None
+        if memo is not None and memo[:4] == (
+            x.tobytes(),
+            u.tobytes(),
+            float(dt),
+            (self._method, n_sub),
+        ):
+            return memo[4].copy()
         try:
             out = integ.integrate(x, u, float(dt), n_sub, self._method, self._pk)
         except np.linalg.LinAlgError as err:  # NaN reached the solve of a later substep
@@ -345,6 +355,31 @@ class AIAUV:
         if not np.all(np.isfinite(out)):
             raise _diverged(dt, n_sub)
         return out
+
+    def substeps(self, dt: float) -> int:
+        """Number of substeps :meth:`step` takes over dt [s]: ceil(dt / max_substep)."""
+        return max(1, math.ceil(dt / self.max_substep - 1e-9))
+
+    def remember_step(self, x: np.ndarray, u: np.ndarray, dt: float, x_next: np.ndarray) -> None:
+        """Let the next :meth:`step` from exactly ``(x, u, dt)`` return ``x_next``.
+
+        For a caller that has already integrated this very model (its packed parameters,
+        scheme and substeps) over that period: the safety filter's certificate predicts
+        the env's next state bit for bit, so the env does not integrate the period a
+        second time. One entry, used or dropped by the next :meth:`step` (whatever its
+        arguments) and dropped by :meth:`set_current`; a step from any other state or
+        input integrates as usual.
+
+        Args:
+            x: State the period starts from. Shape (13+2n,).
+            u: Input held over the period. Shape (p+n,).
+            dt: Period [s].
+            x_next: This model's state after the period from x with u (finite).
+        """
+        x, u = self.check_state(x), self._check_input(u)
+        x_next = self.check_state(x_next)
+        key = (x.tobytes(), u.tobytes(), float(dt), (self._method, self.substeps(dt)))
+        self._memo = (*key, x_next.copy())
 
     # ------------------------------------------------------------- energies
     def kinetic_energy(self, x: object) -> float:

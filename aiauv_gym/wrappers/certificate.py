@@ -26,7 +26,7 @@ The barriers are the env's own: ``||p_e - c|| - (r + margin)`` per obstacle,
 The rollout, the barrier values and the brake are one compiled kernel
 (:func:`rollout`), which calls the model's own RK4/BS3 substep
 (:func:`aiauv_gym.model.integrators.rk4_step`): its prediction of the env's next
-state is bit for bit the env's (``tests/test_safety_certificate.py``).
+state is bit for bit the env's (``tests/test_safety_filter.py``).
 
 This is the certificate of the backup-CBF / gatekeeper family (Gurriet et al. 2020;
 Chen, Jankovic and Ames 2021; Agrawal and Panagou 2023) specialised to a brake
@@ -74,6 +74,7 @@ class Certificate(NamedTuple):
         next_state: The model's state after the first period (the env's next state
             when the candidate is applied and the model is the plant), or ``None``
             where the rollout ended inside it. Shape (29,).
+        states: The model's state after each completed period. Shape (completed, 29).
     """
 
     ok: bool
@@ -83,6 +84,7 @@ class Certificate(NamedTuple):
     plan: np.ndarray
     period_margins: np.ndarray | None = None
     next_state: np.ndarray | None = None
+    states: np.ndarray | None = None
 
 
 _REASONS = ("certified", "barrier", "horizon", "diverged")
@@ -434,7 +436,7 @@ def rollout(
     max_steps: int,
     plan: np.ndarray,
     period_min: np.ndarray,
-    x_next: np.ndarray,
+    states: np.ndarray,
 ):
     """Apply ``u0`` for one period, then brake until the tail bound holds.
 
@@ -447,8 +449,8 @@ def rollout(
 
     Returns ``(code, min_margin, steps)``: code 0 certified, 1 barrier, 2 horizon,
     3 diverged; ``plan[:steps]`` holds the inputs used, ``period_min[:steps]`` the
-    lowest ``h_i - margin_i`` of each period (down to the failure) and ``x_next`` the
-    state after the first period (if it was completed).
+    lowest ``h_i - margin_i`` of each period (down to the failure) and ``states[s]`` the
+    state after period s, for every period completed.
     """
     nb = margins.shape[0]
     k = centers.shape[0]
@@ -488,8 +490,7 @@ def rollout(
                 period_min[step] = period
                 return 1, lowest, step + 1
         period_min[step] = period
-        if step == 0:
-            x_next[:] = x
+        states[step, :] = x
         unclipped, energy = _brake_ws(x, pk, ws, cws, gain, u, du_max, u_max, u_next)
         if unclipped:
             scale = tail_factor * math.sqrt(2.0 * max(energy, 0.0)) / gain
@@ -547,7 +548,7 @@ class BackupCertifier:
         self._margin_by_kind = {} if margins is None else dict(margins)
         self._plan = np.zeros((self.max_steps, model.n_inputs))
         self._period_min = np.zeros(self.max_steps)
-        self._x_next = np.zeros(model.n_state)
+        self._states = np.zeros((self.max_steps, model.n_state))
         self._last_ok: tuple | None = None
         self.set_obstacles(env.obstacles, env.obstacle_margin)
 
@@ -587,6 +588,7 @@ class BackupCertifier:
         if self._plan.shape[0] != self.max_steps:  # max_steps changed after construction
             self._plan = np.zeros((self.max_steps, self._plan.shape[1]))
             self._period_min = np.zeros(self.max_steps)
+            self._states = np.zeros((self.max_steps, self._states.shape[1]))
         code, lowest, steps = rollout(
             x,
             u,
@@ -607,9 +609,10 @@ class BackupCertifier:
             self.max_steps,
             self._plan,
             self._period_min,
-            self._x_next,
+            self._states,
         )
-        done = steps > 1 or code in (0, 2)  # the first period was completed
+        completed = steps if code in (0, 2) else steps - 1  # periods run to their end
+        states = self._states[:completed].copy()
         result = Certificate(
             code == 0,
             float(lowest),
@@ -617,7 +620,8 @@ class BackupCertifier:
             _REASONS[code],
             self._plan[:steps].copy(),
             self._period_min[:steps].copy(),
-            self._x_next.copy() if done else None,
+            states[0].copy() if completed else None,
+            states,
         )
         if result.ok:
             self._last_ok = (margins.copy(), self._config(), result)
@@ -640,12 +644,14 @@ class BackupCertifier:
     ) -> Certificate | None:
         """The brake's certificate at x, if it is the tail of the last certified rollout.
 
-        When the last successful :meth:`certify` started with ``u_prev``, lasted at least
-        two periods, predicted exactly ``x`` after its first period (bit for bit: the
-        env applied ``u_prev`` and the model is the plant), and used the same margins,
-        obstacles and settings, then ``certify(x, brake(x, u_prev), margins)`` would
-        re-simulate that rollout's remaining periods with the same inputs: this returns
-        that certificate without the rollout (same ok, steps, min_barrier, plan).
+        When the last successful certificate (of :meth:`certify`, or one returned
+        here) started with ``u_prev``, lasted at least two periods, predicted exactly
+        ``x`` after its first period (bit for bit: the env applied ``u_prev`` and the
+        model is the plant), and used the same margins, obstacles and settings, then
+        ``certify(x, brake(x, u_prev), margins)`` would re-simulate that rollout's
+        remaining periods with the same inputs: this returns that certificate without
+        the rollout (same ok, steps, min_barrier, plan, states). It becomes the last
+        certificate, so a brake that keeps being applied follows one plan to its end.
         Otherwise ``None``.
         """
         if self._last_ok is None:
@@ -661,9 +667,42 @@ class BackupCertifier:
             or not _same_bits(m_old, margins)
         ):
             return None
-        tail = old.period_margins[1:]
-        plan = old.plan[1:].copy()
-        return Certificate(True, float(tail.min()), old.steps - 1, "certified", plan, tail.copy())
+        tail = old.period_margins[1:].copy()
+        states = old.states[1:].copy()
+        result = Certificate(
+            True,
+            float(tail.min()),
+            old.steps - 1,
+            "certified",
+            old.plan[1:].copy(),
+            tail,
+            states[0].copy(),
+            states,
+        )
+        self._last_ok = (m_old, config, result)
+        return result
+
+    def share_prediction(self, model, x: np.ndarray, u: np.ndarray, next_state: np.ndarray) -> bool:
+        """Hand ``model`` a certificate's first period, so its next step need not redo it.
+
+        Only where ``model`` is the model this certifier integrates (the same packed
+        parameters object, hence the same current, with the same scheme and substeps
+        per period): then the rollout's first period is ``model.step(x, u, dt)`` bit for
+        bit (``tests/test_safety_filter.py``) and
+        :meth:`~aiauv_gym.model.AIAUV.remember_step` returns it. A plant with other
+        parameters (model mismatch, current) is not handed anything.
+
+        Returns:
+            Whether the prediction was handed over.
+        """
+        if (
+            getattr(model, "_pk", None) is not self._pk
+            or int(model._method) != self._method
+            or model.substeps(self._dt) != self._n_sub
+        ):
+            return False
+        model.remember_step(x, u, self._dt, next_state)
+        return True
 
     def predict(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """The state one control period after x with u, as the rollout predicts it."""

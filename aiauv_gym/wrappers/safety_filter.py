@@ -216,6 +216,7 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
         )
         self.last_filter_time_s = 0.0
         self._floor: np.ndarray | None = None
+        self._prediction: tuple | None = None  # (x, u, model state after the period)
         self._qp: HierarchicalQP | None = None
         self._shapes: tuple[LevelShape, ...] = ()
         self._barriers: list[Barrier] = []
@@ -267,6 +268,8 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
         u_safe = decision["applied_input"]
         self.last_filter_time_s = time.perf_counter() - start
         base.set_next_input(u_safe)
+        if self._prediction is not None:  # the env need not integrate this period again
+            self.certifier.share_prediction(base.plant, *self._prediction)
         obs, reward, terminated, truncated, info = self.env.step(proposed)
         if "safety" in info:  # the env's own layer (task mode's QP): kept beside ours
             info["task_safety"] = info.pop("safety")
@@ -321,6 +324,7 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
         u_prev = base.last_input
         cert = self.certifier
         margins = self._step_margins(x)
+        self._cert_state, self._prediction = x, None
         rollouts = 1
         result = cert.certify(x, u_rl, margins)
         qp_status = None
@@ -382,8 +386,9 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self._floor = np.minimum(full, floor)
         return self._floor
 
-    @staticmethod
-    def _decision(u, rung: int, result, rollouts: int, qp_status) -> dict[str, Any]:
+    def _decision(self, u, rung: int, result, rollouts: int, qp_status) -> dict[str, Any]:
+        if result.next_state is not None:  # the model's state after this period with u
+            self._prediction = (self._cert_state, np.array(u, dtype=np.float64), result.next_state)
         return {
             "applied_input": np.array(u, dtype=np.float64),
             "rung": rung,
