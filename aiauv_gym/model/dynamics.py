@@ -66,6 +66,7 @@ from aiauv_gym.model import kinematics as kin
 from aiauv_gym.model.params import VehicleParams
 
 _JIT = {"cache": True, "nogil": True}
+_INLINE = {"inline": "always", **_JIT}  # small helpers of hot loops: no call overhead
 
 #: Gravity direction in the NWU world frame (z up).
 GRAVITY_DIRECTION = np.array([0.0, 0.0, -1.0])
@@ -200,7 +201,7 @@ def restoring_wrench(f_coef: float, m_coef: np.ndarray, gamma: np.ndarray) -> np
     return out
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def _add_restoring_wrench(
     f_coef: float, m_coef: np.ndarray, gamma: np.ndarray, out: np.ndarray
 ) -> None:
@@ -223,7 +224,7 @@ def link_bias_wrench(
     return out
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def link_bias_wrench_into(
     mi: np.ndarray,
     dlin: np.ndarray,
@@ -281,7 +282,7 @@ def link_bias_wrench_current(
     return out
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def link_bias_wrench_current_into(
     mi: np.ndarray,
     ma: np.ndarray,
@@ -405,7 +406,7 @@ def make_workspace(pk: tuple):
     )
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def _xt_apply(rot: np.ndarray, length: float, f: np.ndarray, out: np.ndarray) -> None:
     """Write Ad^-1(A)^T f into out: a wrench in frame i+1 in frame i (A = (rot, l e_x)).
 
@@ -485,7 +486,7 @@ def mass_matrix_crba_into(
             m[6 + j, r] = f[r]
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def _chain_sum(
     lengths: np.ndarray, axes: np.ndarray, rots: np.ndarray, w: np.ndarray, vec: np.ndarray, out
 ) -> None:
@@ -507,7 +508,7 @@ def _chain_sum(
         out[r] = f[r]
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def _world_vector_down_chain(
     rots: np.ndarray, rb: np.ndarray, v: np.ndarray, out: np.ndarray
 ) -> None:
@@ -561,7 +562,7 @@ def assemble_ws(x: np.ndarray, pk: tuple, ws: tuple) -> None:
     mass_matrix_crba_into(lengths, axes, rots, mi, ws[WS_IC], ws[WS_Y], ws[WS_F], ws[WS_M])
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def jacobians_ws(pk: tuple, ws: tuple) -> None:
     """The link Jacobians into ``ws[WS_JAC]`` from the rotations :func:`assemble_ws` left."""
     kin.link_jacobians_into(pk[0], pk[1], ws[WS_ROTS], ws[WS_JAC])
@@ -573,7 +574,7 @@ def bias_ws(pk: tuple, ws: tuple, out: np.ndarray) -> None:
     _chain_sum(pk[0], pk[1], ws[WS_ROTS], ws[WS_WRENCH], ws[WS_F], out)
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def cholesky_into(a: np.ndarray, low: np.ndarray) -> bool:
     """Lower Cholesky factor of a symmetric a into low's lower triangle; False if a is not PD.
 
@@ -596,7 +597,7 @@ def cholesky_into(a: np.ndarray, low: np.ndarray) -> bool:
     return True
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def cho_solve_into(low: np.ndarray, rhs: np.ndarray, out: np.ndarray) -> None:
     """Solve L L^T out = rhs (forward, then back substitution); out must not alias rhs."""
     nd = rhs.shape[0]
@@ -612,7 +613,7 @@ def cho_solve_into(low: np.ndarray, rhs: np.ndarray, out: np.ndarray) -> None:
         out[i] = s / low[i, i]
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def factor_ws(ws: tuple) -> bool:
     """Cholesky-factor the workspace's M (after :func:`assemble_ws`); record success."""
     ok = cholesky_into(ws[WS_M], ws[WS_LOW])
@@ -652,7 +653,7 @@ def accel_ws(x: np.ndarray, u: np.ndarray, pk: tuple, ws: tuple, out: np.ndarray
         out[7 + n :] = np.linalg.solve(ws[WS_M], rhs)
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def state_derivative_ws(x: np.ndarray, u: np.ndarray, pk: tuple, ws: tuple, out: np.ndarray):
     """x_dot = f(x) + g(x) u into out, allocation-free (workspace ``ws``)."""
     assemble_ws(x, pk, ws)
@@ -727,7 +728,7 @@ def kinematic_rates(x: np.ndarray, n: int) -> np.ndarray:
     return out
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def kinematic_rates_into(
     x: np.ndarray, n: int, quat: np.ndarray, rot: np.ndarray, out: np.ndarray
 ) -> None:

@@ -27,6 +27,7 @@ import numpy as np
 from numba import njit
 
 _JIT = {"cache": True, "fastmath": False, "nogil": True}
+_INLINE = {"inline": "always", **_JIT}  # small helpers of hot loops: no call overhead
 
 
 @njit(**_JIT)
@@ -37,7 +38,7 @@ def quat_to_rot(q: np.ndarray) -> np.ndarray:
     return r
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def quat_to_rot_into(q: np.ndarray, r: np.ndarray) -> None:
     """:func:`quat_to_rot` written into ``r[:3, :3]`` (no allocation)."""
     eta, e1, e2, e3 = q[0], q[1], q[2], q[3]
@@ -72,7 +73,7 @@ def axis_rotation(axis: np.ndarray, angle: float) -> np.ndarray:
     return r
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def axis_rotation_into(axis: np.ndarray, angle: float, r: np.ndarray) -> None:
     """:func:`axis_rotation` written into ``r`` (no allocation)."""
     c, s = np.cos(angle), np.sin(angle)
@@ -104,7 +105,7 @@ def joint_rotations_into(axes: np.ndarray, theta: np.ndarray, out: np.ndarray) -
         axis_rotation_into(axes[i], theta[i], out[i])
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def _adinv_apply(rot: np.ndarray, length: float, src: np.ndarray, dst: np.ndarray, ncol: int):
     """dst[:, :ncol] = Ad^{-1}(A) src[:, :ncol] for A = (rot, length e_x) (4.38)."""
     for k in range(ncol):
@@ -149,7 +150,7 @@ def link_jacobians_into(
         jac[i + 1, 5, 6 + i] = axes[i, 2]
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def _ad_joint_apply(axis: np.ndarray, scale: float, src: np.ndarray, dst: np.ndarray, ncol: int):
     """dst[:, :ncol] -= scale * ad(a) src[:, :ncol] with a = (0, axis): ad(a) = diag(S, S)."""
     ax, ay, az = axis[0], axis[1], axis[2]
@@ -174,7 +175,7 @@ def link_jacobian_derivatives(
     return djac
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def _twist_adinv(rot: np.ndarray, length: float, vin: np.ndarray, vout: np.ndarray):
     ux, uy, uz = vin[0], vin[1] + length * vin[5], vin[2] - length * vin[4]
     for r in range(3):
@@ -255,7 +256,7 @@ def link_poses_into(
         _matmul3(poses[i], rots[i], poses[i + 1])
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def _matmul3(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
     """out[:3, :3] = a[:3, :3] @ b[:3, :3] without numba's BLAS call (slow at 3 x 3)."""
     for r in range(3):

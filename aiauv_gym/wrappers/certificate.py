@@ -48,6 +48,7 @@ from aiauv_gym.model import integrators as integ
 from aiauv_gym.model import kinematics as kin
 
 _JIT = {"cache": True, "nogil": True}
+_INLINE = {"inline": "always", **_JIT}  # small helpers of hot loops: no call overhead
 
 DEFAULT_BRAKE_RATE = 8.0
 """K [1/s] of the brake: kinetic energy decays like exp(-2 K t) while it is unclipped."""
@@ -119,7 +120,7 @@ def _kinematics_ws(x: np.ndarray, pk: tuple, ws: tuple) -> None:
     kin.link_jacobians_into(pk[0], pk[1], ws[dyn.WS_ROTS], ws[dyn.WS_JAC])
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def _actuation_ws(pk: tuple, ws: tuple, cws: tuple) -> float:
     """B, G = B B^T and G's Cholesky factor from the Jacobians in ``ws``; returns det G.
 
@@ -283,7 +284,7 @@ def brake_input(
     return u, unclipped, energy
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def _inv_quad_unit(low: np.ndarray, c: int, y: np.ndarray) -> float:
     """e_c^T M^-1 e_c = ||L^-1 e_c||^2 for M = L L^T (forward substitution from row c)."""
     nd = low.shape[0]
@@ -298,7 +299,7 @@ def _inv_quad_unit(low: np.ndarray, c: int, y: np.ndarray) -> float:
     return acc
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def _inv_quad(low: np.ndarray, a: np.ndarray, y: np.ndarray) -> float:
     """a^T M^-1 a = ||L^-1 a||^2 for M = L L^T."""
     nd = low.shape[0]
