@@ -1,6 +1,7 @@
 """Side-by-side env speed of this checkout and an older commit, in one process.
 
-Run: ``python benchmarks/bench_env_ab.py --base-ref aff9288 [--steps 3000] [--blocks 15]``
+Run: ``python benchmarks/bench_env_ab.py --base-ref aff9288 [--steps 3000] [--blocks 15]
+[--task-rates]``
 from a git checkout. The script exports ``--base-ref`` with ``git archive`` into a
 temporary folder (kept per commit, so its numba cache is reused), renames its package
 to ``aiauv_gym_base`` (imports rewritten) and imports both versions into this process.
@@ -54,7 +55,8 @@ class Runner:
 
     def block(self, steps: int) -> None:
         """Run ``steps`` steps and record their rate [steps/s]."""
-        actions = self.rng.uniform(-1, 1, (steps, 15)).astype(np.float32)
+        shape = (steps, *self.env.action_space.shape)
+        actions = self.rng.uniform(-1, 1, shape).astype(np.float32)
         t0 = time.perf_counter()
         for a in actions:
             _, _, term, trunc, _ = self.env.step(a)
@@ -70,6 +72,11 @@ def main() -> None:
     p.add_argument("--steps", type=int, default=3000, help="steps per configuration")
     p.add_argument("--blocks", type=int, default=15, help="interleaved rounds")
     p.add_argument("--current", type=float, default=0.3, help="current speed [m/s]; 0: none")
+    p.add_argument(
+        "--task-rates",
+        action="store_true",
+        help="also the env + SafetyFilter in action mode task_rates (train.py's default)",
+    )
     args = p.parse_args()
     commit = subprocess.run(
         ["git", "-C", str(ROOT), "rev-parse", args.base_ref],
@@ -97,6 +104,15 @@ def main() -> None:
         ("raw env [new]", "raw env [base]"),
         ("env + SafetyFilter [new]", "env + SafetyFilter [base]"),
     ]
+    if args.task_rates:
+        task = {"action_mode": "task_rates"}
+        runners["task_rates + SafetyFilter [base]"] = Runner(
+            base_filter.SafetyFilter(base_reach.AIAUVReachEnv(**task))
+        )
+        runners["task_rates + SafetyFilter [new]"] = Runner(
+            new_filter.SafetyFilter(new_reach.AIAUVReachEnv(**task))
+        )
+        pairs.append(("task_rates + SafetyFilter [new]", "task_rates + SafetyFilter [base]"))
     if args.current > 0:
         current = (args.current, 0.0, 0.0)
         runners["raw env, current [new]"] = Runner(new_reach.AIAUVReachEnv(current=current))

@@ -446,6 +446,26 @@ def test_wrong_shapes_and_non_finite_inputs(eelume):
         ctrl.compute(x)
 
 
+def test_a_given_context_is_the_one_compute_would_build(eelume):
+    from aiauv_gym.control.context import build_context
+
+    rng = np.random.default_rng(7)
+    tasks = thesis_tasks(eelume, [OBSTACLE])
+    x = safe_random_state(eelume, rng)
+    set_random_references(tasks, eelume, x, rng)
+    own, given = hierarchical_controller(eelume, tasks), hierarchical_controller(eelume, tasks)
+    ctx = build_context(eelume, x, 0.3)
+    for _ in range(3):  # the same steps (the rate anchor moves along)
+        a, b = own.compute(x, 0.3), given.compute(x, 0.3, ctx)
+        assert np.array_equal(a.u, b.u) and b.context is ctx
+    other = x.copy()
+    other[0] += 1e-9
+    with pytest.raises(ConfigurationError, match="ctx"):
+        given.compute(other, 0.3, ctx)
+    with pytest.raises(ConfigurationError, match="ctx"):
+        given.compute(x, 0.4, ctx)
+
+
 def test_bad_levels_are_rejected(eelume):
     tasks = thesis_tasks(eelume, [OBSTACLE])
     with pytest.raises(ConfigurationError, match="empty"):

@@ -269,9 +269,25 @@ class CLFECBFController:
             H = condition_objective(H, self.conditioning, self.conditioning_kappa, B)
         return self._objective(H, c)
 
-    def compute(self, x: np.ndarray, t: float = 0.0) -> ControlStep:
-        """One control step at state x and time t [s]; updates the rate-bound anchor."""
-        ctx = build_context(self.model, x, t)
+    def compute(
+        self, x: np.ndarray, t: float = 0.0, ctx: ControlContext | None = None
+    ) -> ControlStep:
+        """One control step at state x and time t [s]; updates the rate-bound anchor.
+
+        Args:
+            x: State. Shape (13+2n,).
+            t: Time [s].
+            ctx: ``build_context(self.model, x, t)`` if the caller already has it (an
+                env's :attr:`context`): it is used instead of evaluating the model
+                again, after checking that it is at exactly x and t.
+
+        Raises:
+            ConfigurationError: If ``ctx`` is not at x and t.
+        """
+        if ctx is None:
+            ctx = build_context(self.model, x, t)
+        elif ctx.t != float(t) or ctx.x.tobytes() != self.model.check_state(x).tobytes():
+            raise ConfigurationError("compute: ctx is not the context at the given x and t")
         ios, errors, outs = {}, {}, {}
         levels = []
         outputs = self.preserve == "outputs"

@@ -260,12 +260,13 @@ class TaskAction(ActionInterface):
         self._tasks.ee_position.set_reference(p_sp)
         self._tasks.ee_attitude.set_reference(q_sp)
         x, u_prev = env.feedback_state, env.last_input
+        ctx = env.feedback_context  # at x: both QPs use the env's model evaluation
         self._nominal.u_prev = u_prev
-        nominal = self._nominal.compute(x, env.time)
+        nominal = self._nominal.compute(x, env.time, ctx)
         step = nominal
         if self._ctrl is not None:
             self._ctrl.u_prev = u_prev
-            step = self._ctrl.compute(x, env.time)
+            step = self._ctrl.compute(x, env.time, ctx)
         u_nom, u = _box_clip(env, nominal.u), _box_clip(env, step.u)
         diff = u - u_nom
         gap = step.u - u
