@@ -1,0 +1,67 @@
+"""SHA-256 digests of seeded trajectories: is a speed change bit for bit?
+
+Runs, from fixed seeds, 300 steps of the raw Reach env (inputs mode, random inputs),
+300 steps of the env + SafetyFilter in each mode (applied inputs and states), and
+200 steps of the ``task_rates`` env (states and rewards), and prints one digest per
+run. Two checkouts that print the same digests produce the same trajectories to the
+last bit on this machine.
+
+Run: ``python scripts/trajectory_digest.py`` (on another checkout:
+``PYTHONPATH=<checkout> python scripts/trajectory_digest.py``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+
+import gymnasium as gym
+import numpy as np
+
+from aiauv_gym.registration import register_envs
+from aiauv_gym.wrappers import SafetyFilter
+
+register_envs()
+REACH = "aiauv_gym/AIAUVReach-v1"
+
+
+def digest(arrays: list) -> str:
+    """First 16 hex digits of the SHA-256 of the arrays' float64 bytes."""
+    h = hashlib.sha256()
+    for a in arrays:
+        h.update(np.ascontiguousarray(a, dtype=np.float64).tobytes())
+    return h.hexdigest()[:16]
+
+
+def main() -> None:
+    """Print the digests."""
+    rng = np.random.default_rng(0)
+    env = gym.make(REACH, action_mode="inputs").unwrapped
+    env.reset(seed=1)
+    states = []
+    for _ in range(300):
+        env.step(rng.uniform(-1, 1, 15))
+        states.append(env.state)
+    print("raw env (inputs, random)", digest(states))
+    for mode in ("single", "hierarchical"):
+        filt = SafetyFilter(gym.make(REACH, action_mode="inputs"), mode=mode)
+        filt.reset(seed=2)
+        out = []
+        for _ in range(300):
+            *_, term, trunc, info = filt.step(rng.uniform(-1, 1, 15).astype(np.float32))
+            out += [info["safety"]["applied_input"], filt.unwrapped.state]
+            if term or trunc:
+                filt.reset()
+        print(f"env + SafetyFilter ({mode})", digest(out))
+    task = gym.make(REACH, action_mode="task_rates")
+    task.reset(seed=3)
+    out = []
+    for _ in range(200):
+        _, reward, term, trunc, _ = task.step(rng.uniform(-1, 1, 6).astype(np.float32))
+        out += [task.unwrapped.state, [reward]]
+        if term or trunc:
+            task.reset()
+    print("task_rates env (random)", digest(out))
+
+
+if __name__ == "__main__":
+    main()
