@@ -25,12 +25,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from aiauv_gym.control.barriers import (
-    ActuationIndexBarrier,
-    Barrier,
-    JointLimitBarriers,
-    SphereObstacleBarrier,
-)
+from aiauv_gym.control.barriers import Barrier
 from aiauv_gym.control.conditioning import check_conditioning, condition_objective
 from aiauv_gym.control.context import ControlContext, build_context
 from aiauv_gym.control.hierarchy import (
@@ -41,6 +36,7 @@ from aiauv_gym.control.hierarchy import (
     Objective,
 )
 from aiauv_gym.control.qp import DEFAULT_BACKEND
+from aiauv_gym.control.safe_set import MARGIN_KINDS, SafeSet
 from aiauv_gym.control.tasks import (
     BasePositionTask,
     EndEffectorAttitudeTask,
@@ -400,24 +396,9 @@ def thesis_tasks(
     """
     g = ThesisGains() if gains is None else gains
     eps, w = g.epsilon, g.weights
-    barriers: list[Barrier] = [
-        SphereObstacleBarrier(
-            c,
-            r,
-            g.obstacle_margin,
-            name=f"obstacle{i + 1}",
-            gains=g.ecbf_gains,
-            tightening=g.tightening,
-        )
-        for i, (c, r) in enumerate(obstacles)
-    ]
-    if actuation_barrier:
-        barriers.append(
-            ActuationIndexBarrier(model, g.sigma_min, gains=g.ecbf_gains, tightening=g.tightening)
-        )
-    barriers.append(
-        JointLimitBarriers(model.params.joint_limits, gains=g.ecbf_gains, tightening=g.tightening)
-    )
+    safe_set = SafeSet(model, obstacles, g.obstacle_margin, g.sigma_min)
+    kinds = MARGIN_KINDS if actuation_barrier else ("obstacle", "joint_limits")
+    barriers = safe_set.barriers(gains=g.ecbf_gains, row_tightening=g.tightening, kinds=kinds)
     norm = task_normalizations(g.clf_normalization)
     tasks = ThesisTasks(
         EndEffectorPositionTask(eps[0], w[0], normalization=norm["ee_position"]),

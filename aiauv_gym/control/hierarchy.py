@@ -77,6 +77,7 @@ import numpy as np
 from numba import njit
 
 from aiauv_gym._validation import as_array, as_vector
+from aiauv_gym.control.input_box import InputBox
 from aiauv_gym.control.qp import DEFAULT_BACKEND, DenseQP, QPProblem, QPResult
 from aiauv_gym.errors import ConfigurationError, InputShapeError, ParameterError, QPError
 
@@ -494,8 +495,7 @@ class HierarchicalQP:
 
     def box(self, u_prev: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Return ``(lo, hi)`` of the joint input and rate box around ``u_prev``. Shapes (m,)."""
-        lo = np.minimum(np.maximum(u_prev - self.du_max, -self.u_max), self.u_max)
-        return lo, np.minimum(np.maximum(u_prev + self.du_max, -self.u_max), self.u_max)
+        return InputBox(self.u_max, self.du_max).bounds(u_prev)
 
     def solve(
         self,

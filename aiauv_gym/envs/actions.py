@@ -50,7 +50,6 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from aiauv_gym.control.barriers import JointLimitBarriers, SphereObstacleBarrier
 from aiauv_gym.control.controller import ThesisGains, hierarchical_controller, thesis_tasks
 from aiauv_gym.errors import ConfigurationError, InputShapeError, NonFiniteError
 from aiauv_gym.model.rotations import quat_multiply, rot_to_quat
@@ -68,6 +67,28 @@ with 0.05 rad still 46 mrad): the plain ECBF rows ignore the rate bound. With th
 values the same 3600 steps had none (lowest joint margin +0.084 rad;
 ``docs/results.md``). Measured, not a guarantee.
 """
+
+
+def task_barriers(safe_set: Any) -> list:
+    """The task QP's barriers: the env's safe set with the task QP's gains and rows.
+
+    Obstacles and actuation index: the thesis's ECBF gains (3, 4) and rows tightened by
+    1e-3 (:class:`~aiauv_gym.control.controller.ThesisGains`); joint limits
+    :data:`TASK_JOINT_GAINS` and :data:`TASK_JOINT_TIGHTENING`.
+    """
+    g = ThesisGains()
+    return safe_set.barriers(
+        gains={
+            "obstacle": g.ecbf_gains,
+            "actuation_index": g.ecbf_gains,
+            "joint_limits": TASK_JOINT_GAINS,
+        },
+        row_tightening={
+            "obstacle": g.tightening,
+            "actuation_index": g.tightening,
+            "joint_limits": TASK_JOINT_TIGHTENING,
+        },
+    )
 
 
 def _checked(action: Any, size: int) -> np.ndarray:
@@ -182,35 +203,17 @@ class TaskAction(ActionInterface):
         self._last: dict[str, Any] = {}
 
     def reset(self) -> None:
-        """Build the controllers for the episode's obstacles.
+        """Build the controllers for the episode's safe set.
 
-        The tasks and the static barriers are built once (``thesis_tasks`` costs about
-        0.1 s), the obstacle barriers and the controllers (fresh QP warm starts, so a
-        seed fixes the rollout) at every reset.
+        The tasks are built once (``thesis_tasks`` costs about 0.1 s), the barriers
+        (from the env's :class:`~aiauv_gym.control.safe_set.SafeSet`, its rows
+        tightened: :func:`task_barriers`) and the controllers (fresh QP warm starts, so
+        a seed fixes the rollout) at every reset.
         """
         env = self.env
-        gains = ThesisGains(sigma_min=env.sigma_min, obstacle_margin=env.obstacle_margin)
         if self._static is None:
-            tasks = thesis_tasks(env.model, obstacles=[], gains=gains)
-            joints = JointLimitBarriers(
-                env.model.params.joint_limits,
-                gains=TASK_JOINT_GAINS,
-                tightening=TASK_JOINT_TIGHTENING,
-            )
-            others = [b for b in tasks.barriers if not isinstance(b, JointLimitBarriers)]
-            self._static = tasks._replace(barriers=[*others, joints])
-        spheres = [
-            SphereObstacleBarrier(
-                c,
-                r,
-                gains.obstacle_margin,
-                name=f"obstacle{i + 1}",
-                gains=gains.ecbf_gains,
-                tightening=gains.tightening,
-            )
-            for i, (c, r) in enumerate(env.obstacles)
-        ]
-        tasks = self._static._replace(barriers=[*spheres, *self._static.barriers])
+            self._static = thesis_tasks(env.model, obstacles=[], gains=ThesisGains())
+        tasks = self._static._replace(barriers=task_barriers(env.safe_set))
         self._tasks = tasks
         self._build()
         tasks.base_position.set_reference(env.feedback_state[:3])

@@ -31,13 +31,9 @@ import numpy as np
 from gymnasium import spaces
 
 from aiauv_gym._validation import as_vector
-from aiauv_gym.control.barriers import (
-    ActuationIndexBarrier,
-    Barrier,
-    JointLimitBarriers,
-    SphereObstacleBarrier,
-)
+from aiauv_gym.control.barriers import Barrier
 from aiauv_gym.control.context import ControlContext, build_context
+from aiauv_gym.control.safe_set import InputBox, SafeSet
 from aiauv_gym.envs.actions import ACTION_MODES, make_action_interface
 from aiauv_gym.envs.ocean import OceanConditions
 from aiauv_gym.errors import ConfigurationError, NonFiniteError
@@ -195,10 +191,11 @@ class AIAUVBaseEnv(gym.Env):
         # observation scale of each barrier value: obstacle [m], actuation index, joints [rad]
         n_j = self.model.n_joints
         self._barrier_scale = np.array([0.5, 0.2] + [0.5] * (2 * n_j))
-        self._static_barriers: list[Barrier] = [
-            ActuationIndexBarrier(self.model, self.sigma_min),
-            JointLimitBarriers(self.model.params.joint_limits),
-        ]
+        self._box = InputBox(self.input_limit, self.du_max)
+        # the safe set without obstacles; each episode's is this with its obstacles
+        self._safe_set_template = SafeSet(
+            self.model, (), self.obstacle_margin, self.sigma_min, self.model.params.joint_limits
+        )
         if action_mode not in ACTION_MODES:
             raise ConfigurationError(
                 f"action_mode must be one of {ACTION_MODES}, got {action_mode!r}"
@@ -309,6 +306,21 @@ class AIAUVBaseEnv(gym.Env):
         return TargetPose(self._target.position.copy(), self._target.quaternion.copy())
 
     @property
+    def safe_set(self) -> SafeSet:
+        """This episode's safe set (:class:`~aiauv_gym.control.safe_set.SafeSet`).
+
+        The barriers, their canonical order and kinds, margins by kind and the compiled
+        kernels' arguments; the task QP, the safety filter and its certificate build
+        their barriers from it.
+        """
+        return self._safe_set
+
+    @property
+    def box(self) -> InputBox:
+        """The input and rate box (:class:`~aiauv_gym.control.safe_set.InputBox`)."""
+        return self._box
+
+    @property
     def barriers(self) -> list[Barrier]:
         """The safety barriers: one per obstacle, actuation index, joint limits."""
         return self._barriers
@@ -316,7 +328,7 @@ class AIAUVBaseEnv(gym.Env):
     @property
     def barrier_names(self) -> list[str]:
         """Names of every scalar barrier, in the order of ``info["barriers"]``."""
-        return [name for b in self._barriers for name in b.names]
+        return self._safe_set.names
 
     @property
     def barrier_values(self) -> dict[str, float]:
@@ -408,8 +420,8 @@ class AIAUVBaseEnv(gym.Env):
             raise ConfigurationError(
                 f"unknown reset options {sorted(unknown)}; use target, obstacles, state"
             )
-        spec, ctx, barriers = self._sample_valid_episode(options)
-        self._set_episode(spec, ctx, barriers)
+        spec, ctx, safe_set = self._sample_valid_episode(options)
+        self._set_episode(spec, ctx, safe_set)
         self._actions.reset()
         self._on_reset()
         if self.render_mode == "human":
@@ -417,15 +429,15 @@ class AIAUVBaseEnv(gym.Env):
         return self._observation(), self._info_reset()
 
     def _sample_valid_episode(self, options: dict[str, Any]):
-        """A start (spec, its context, its barriers) with every barrier > reset_margin."""
+        """A start (spec, its context, its safe set) with every barrier > reset_margin."""
         for _ in range(200):
             spec = self._apply_options(self._sample_episode(), options)
-            ctx, barriers, values = self._values_at(spec)
+            ctx, safe_set, values = self._values_at(spec)
             if np.min(values) > self.reset_margin:
-                return spec, ctx, barriers
+                return spec, ctx, safe_set
             if "state" in options:
                 break
-        names = [n for b in self._make_barriers(spec.obstacles) for n in b.names]
+        names = safe_set.names
         bad = {n: float(v) for n, v in zip(names, values, strict=True) if v <= self.reset_margin}
         raise ConfigurationError(
             f"no start state with every barrier > reset_margin={self.reset_margin}; violated: {bad}"
@@ -464,25 +476,21 @@ class AIAUVBaseEnv(gym.Env):
             return TargetPose(as_vector(pos, 3, "target position"), quat / norm)
         return TargetPose(as_vector(target, 3, "target position"), default.quaternion.copy())
 
-    def _make_barriers(self, obstacles: list[tuple[np.ndarray, float]]) -> list[Barrier]:
-        spheres: list[Barrier] = [
-            SphereObstacleBarrier(c, r, self.obstacle_margin, name=f"obstacle{i + 1}")
-            for i, (c, r) in enumerate(obstacles)
-        ]
-        return spheres + self._static_barriers
-
     def _values_at(self, spec: EpisodeSpec):
-        """(context, barriers, barrier values) at the spec's start state."""
+        """(context, safe set, barrier values) at the spec's start state."""
         ctx = build_context(self.model, spec.state, 0.0)
-        barriers = self._make_barriers(spec.obstacles)
-        return ctx, barriers, np.concatenate([b.values(ctx) for b in barriers])
+        safe_set = self._safe_set_template.with_obstacles(spec.obstacles)
+        return ctx, safe_set, safe_set.values(ctx)
 
-    def _set_episode(self, spec: EpisodeSpec, ctx=None, barriers=None) -> None:
-        """Install an episode; ``ctx`` and ``barriers`` of its start state if known."""
+    def _set_episode(self, spec: EpisodeSpec, ctx=None, safe_set: SafeSet | None = None) -> None:
+        """Install an episode; ``ctx`` and ``safe_set`` of its start state if known."""
         self._x = spec.state.copy()
         self._target = spec.target
         self._obstacles = [(np.asarray(c, dtype=float).copy(), float(r)) for c, r in spec.obstacles]
-        self._barriers = self._make_barriers(self._obstacles) if barriers is None else barriers
+        if safe_set is None:
+            safe_set = self._safe_set_template.with_obstacles(self._obstacles)
+        self._safe_set = safe_set
+        self._barriers = safe_set.barriers()
         self._u_prev = np.zeros(self.n_inputs)
         self._next_input: np.ndarray | None = None
         self._healthy = True
@@ -517,9 +525,7 @@ class AIAUVBaseEnv(gym.Env):
 
     def input_box(self) -> tuple[np.ndarray, np.ndarray]:
         """``(lo, hi)`` of the input and rate box around :attr:`last_input` [N, N m]."""
-        u_max, du = self.input_limit, self.du_max
-        lo = np.minimum(np.maximum(self._u_prev - du, -u_max), u_max)
-        return lo, np.minimum(np.maximum(self._u_prev + du, -u_max), u_max)
+        return self._box.bounds(self._u_prev)
 
     def set_next_input(self, u: np.ndarray) -> None:
         """Make the next :meth:`step` apply exactly ``u`` instead of its action's input.

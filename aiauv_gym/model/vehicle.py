@@ -105,6 +105,28 @@ class AIAUV:
         if current is not None:
             self.set_current(current)
 
+    # ------------------------------------------------------- compiled kernels
+    @property
+    def packed_params(self) -> tuple:
+        """The packed parameters every compiled model kernel takes (the very object).
+
+        A plain tuple of arrays (:func:`aiauv_gym.model.dynamics.pack_params`), entries
+        named by the index constants of :mod:`aiauv_gym.model.dynamics`
+        (``dyn.LENGTHS`` ... ``dyn.CURRENT``). Its current entry is updated in place by
+        :meth:`set_current`; do not write to it otherwise.
+        """
+        return self._pk
+
+    @property
+    def integrator_index(self) -> int:
+        """The kernels' code of :attr:`integrator`: 0 RK4, 1 BS3."""
+        return self._method
+
+    @property
+    def ee_offset(self) -> float:
+        """End-effector offset along the head link's x axis [m] (last link length)."""
+        return self._ee_offset
+
     # ---------------------------------------------------------------- current
     @property
     def current(self) -> np.ndarray:

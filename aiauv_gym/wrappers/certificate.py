@@ -42,6 +42,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from aiauv_gym.control.safe_set import SafeSet
 from aiauv_gym.model import actuation as act
 from aiauv_gym.model import dynamics as dyn
 from aiauv_gym.model import integrators as integ
@@ -538,9 +539,6 @@ class BackupCertifier:
         self._method = int(model._method)
         self._n_sub = max(1, math.ceil(env.dt / model.max_substep - 1e-9))
         self._dt = float(env.dt)
-        self._ee_offset = float(model._ee_offset)
-        self._limits = np.ascontiguousarray(model.params.joint_limits, dtype=np.float64)
-        self._sigma_min = float(env.sigma_min)
         self._u_max = float(env.input_limit)
         self._du_max = float(env.du_max)
         self.brake_rate = float(brake_rate)
@@ -551,23 +549,25 @@ class BackupCertifier:
         self._period_min = np.zeros(self.max_steps)
         self._states = np.zeros((self.max_steps, model.n_state))
         self._last_ok: tuple | None = None
-        self.set_obstacles(env.obstacles, env.obstacle_margin)
+        self.set_safe_set(env.safe_set)
+
+    def set_safe_set(self, safe_set: SafeSet) -> None:
+        """Certify against ``safe_set`` (the env's, :attr:`AIAUVBaseEnv.safe_set`) from now on.
+
+        Its kernel arguments (:meth:`SafeSet.kernel_args`) go to the compiled rollout,
+        its :meth:`SafeSet.margin_vector` of the margins by kind becomes :attr:`margins`.
+        """
+        self._last_ok = None
+        self.safe_set = safe_set
+        args = safe_set.kernel_args()
+        self._ee_offset = args.ee_offset
+        self._centers, self._clear = args.centers, args.clearances
+        self._sigma_min, self._limits = args.sigma_min, args.limits
+        self._margins = safe_set.margin_vector(self._margin_by_kind)
 
     def set_obstacles(self, obstacles, obstacle_margin: float) -> None:
-        """Install the env's obstacles (centre [m], radius [m]) and their margin [m]."""
-        k = len(obstacles)
-        self._last_ok = None
-        self._centers = np.array([np.asarray(c, float) for c, _ in obstacles]).reshape(k, 3)
-        self._clear = np.array([float(r) + float(obstacle_margin) for _, r in obstacles])
-        n = self._limits.shape[0]
-        by_kind = self._margin_by_kind
-        self._margins = np.concatenate(
-            [
-                np.full(k, by_kind.get("obstacle", 0.0)),
-                [by_kind.get("actuation_index", 0.0)],
-                np.full(2 * n, by_kind.get("joint_limits", 0.0)),
-            ]
-        )
+        """Install other obstacles (centre [m], radius [m]) and their margin [m]."""
+        self.set_safe_set(self.safe_set.with_obstacles(obstacles, obstacle_margin))
 
     @property
     def margins(self) -> np.ndarray:

@@ -72,13 +72,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from aiauv_gym.control.barriers import (
-    ActuationIndexBarrier,
-    Barrier,
-    JointLimitBarriers,
-    RateAwareECBF,
-    SphereObstacleBarrier,
-)
+from aiauv_gym.control.barriers import Barrier, RateAwareECBF, SphereObstacleBarrier
 from aiauv_gym.control.hierarchy import (
     BarrierRow,
     HardBarrierLevel,
@@ -88,6 +82,7 @@ from aiauv_gym.control.hierarchy import (
     Objective,
 )
 from aiauv_gym.control.qp import DEFAULT_BACKEND
+from aiauv_gym.control.safe_set import MARGIN_KINDS, check_margins
 from aiauv_gym.errors import ConfigurationError, InputShapeError, NonFiniteError
 from aiauv_gym.wrappers.certificate import (
     DEFAULT_BRAKE_RATE,
@@ -102,7 +97,14 @@ SOURCES = ("nominal", "projection", "blend", "brake", "recovery", "uncertified")
 """What was applied, by rung (module docstring)."""
 DEFAULT_TIGHTENING = {"obstacle": 0.02, "actuation_index": 0.02, "joint_limits": 0.05}
 """Margins of the projection stage's barriers: [m], [-], [rad] (candidates only)."""
-MARGIN_KINDS = ("obstacle", "actuation_index", "joint_limits")
+__all__ = [
+    "BARRIER_MODELS",
+    "DEFAULT_TIGHTENING",
+    "MARGIN_KINDS",
+    "MODES",
+    "SOURCES",
+    "SafetyFilter",
+]
 
 
 class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
@@ -196,11 +198,11 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
             raise ConfigurationError(f"intervention_tol must be in (0, 1), got {intervention_tol}")
         self.intervention_tol = float(intervention_tol)
         self.backend = backend
-        self.tightening = _margins(
+        self.tightening = check_margins(
             DEFAULT_TIGHTENING if tightening is None else tightening, "tightening"
         )
         default_margins = getattr(base, "disturbance_margins", {})
-        self.margins = _margins(default_margins if margins is None else margins, "margins")
+        self.margins = check_margins(default_margins if margins is None else margins, "margins")
         if not (brake_rate > 0 and tail_factor >= 1 and int(max_rollout_steps) >= 2):
             raise ConfigurationError(
                 "need brake_rate > 0, tail_factor >= 1, max_rollout_steps >= 2; got "
@@ -241,7 +243,7 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self._reset_summary()
         obs, info = self.env.reset(**kwargs)
         base = self.env.unwrapped
-        self.certifier.set_obstacles(base.obstacles, base.obstacle_margin)
+        self.certifier.set_safe_set(base.safe_set)
         self._floor = None
         start = self.certifier.certify(
             base.state, self.certifier.brake(base.state, base.last_input)
@@ -461,29 +463,16 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
         return out
 
     def filter_barriers(self) -> list[Barrier]:
-        """The tightened barriers the filter enforces, same names as the env's."""
-        base = self.env.unwrapped
-        key = [(tuple(c), r) for c, r in base.obstacles]
-        if key != self._barrier_key:
-            self._barriers = self._make_barriers(base)
-            self._barrier_key = key
-        return self._barriers
+        """The barriers the filter's projection enforces, same names as the env's.
 
-    def _make_barriers(self, base) -> list[Barrier]:
-        t, g = self.tightening, self.gains
-        out: list[Barrier] = [
-            SphereObstacleBarrier(
-                c, r, base.obstacle_margin + t["obstacle"], name=f"obstacle{i + 1}", gains=g
-            )
-            for i, (c, r) in enumerate(base.obstacles)
-        ]
-        limits = np.array(base.model.params.joint_limits, dtype=float)
-        limits += np.array([t["joint_limits"], -t["joint_limits"]])
-        out.append(
-            ActuationIndexBarrier(base.model, base.sigma_min + t["actuation_index"], gains=g)
-        )
-        out.append(JointLimitBarriers(limits, gains=g))
-        return out
+        The env's safe set shrunk by :attr:`tightening`
+        (:meth:`~aiauv_gym.control.safe_set.SafeSet.shrunk`), with the ECBF gains.
+        """
+        safe_set = self.env.unwrapped.safe_set
+        if safe_set is not self._barrier_key:
+            self._barriers = safe_set.shrunk(self.tightening).barriers(gains=self.gains)
+            self._barrier_key = safe_set
+        return self._barriers
 
     def _levels(
         self, barriers: list[Barrier], ctx, u_prev: np.ndarray
@@ -544,15 +533,6 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
             "violations": self._n_viol,
             "mean_rollouts": self._rollouts / n,
         }
-
-
-def _margins(values: dict[str, float], name: str) -> dict[str, float]:
-    unknown = set(values) - set(MARGIN_KINDS)
-    if unknown or any(not (float(v) >= 0 and math.isfinite(float(v))) for v in values.values()):
-        raise ConfigurationError(
-            f"{name} takes finite values >= 0 for {list(MARGIN_KINDS)}, got {values}"
-        )
-    return {k: float(values.get(k, 0.0)) for k in MARGIN_KINDS}
 
 
 def _refuse_action_wrappers(env: gym.Env) -> None:
