@@ -56,7 +56,7 @@ def test_compiled_barriers_are_the_safe_set_values(env):
     args = s.kernel_args()
     x = env.state
     out = np.empty(s.size)
-    barrier_values(x, env.model.packed_params, *args.as_tuple(), out)
+    barrier_values(x, env.plant_spec.params, args.as_tuple(), out)
     ctx = build_context(env.model, x)
     np.testing.assert_allclose(out, s.values(ctx), rtol=0, atol=1e-12)
     np.testing.assert_allclose(out, list(env.barrier_values.values()), rtol=0, atol=1e-12)

@@ -21,7 +21,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from aiauv_gym.model import AIAUV, DynamicsTerms
+from aiauv_gym.model import AIAUV, DynamicsTerms, packed
 from aiauv_gym.model import dynamics as dyn
 from aiauv_gym.model import kinematics as kin
 
@@ -91,9 +91,9 @@ def _context_kernel(x, pk, offset):  # pragma: no cover - compiled
     bit for bit (``tests/test_control_derivatives.py``).
     """
     m, bias, b, drift, gain, jac, poses = dyn.control_terms(x, pk)
-    n = pk[1].shape[0]
-    rots = kin.joint_rotations(pk[1], x[7 : 7 + n].copy())
-    _, acc = kin.link_twists(pk[0], pk[1], rots, x[7 + n :].copy())
+    n = pk[packed.AXES].shape[0]
+    rots = kin.joint_rotations(pk[packed.AXES], x[7 : 7 + n].copy())
+    _, acc = kin.link_twists(pk[packed.LENGTHS], pk[packed.AXES], rots, x[7 + n :].copy())
     head = poses[n]
     ee_position = head[:3, 3] + offset * head[:3, 0]
     return (
@@ -116,7 +116,7 @@ def build_context(model: AIAUV, x: np.ndarray, t: float = 0.0) -> ControlContext
     """Evaluate the model and the end-effector kinematics once at state ``x``."""
     x = model.check_state(x)
     *terms, base_rot, ee_pos, ee_rot, jac_e, ee_bias = _context_kernel(
-        x, model._pk, model._ee_offset
+        x, model.packed_params, model.ee_offset
     )
     nc = model.n_config
     zeta = x[nc:]

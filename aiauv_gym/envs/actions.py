@@ -127,11 +127,12 @@ class ActionInterface:
 
     def __init__(self, env: Any) -> None:
         self.env = env
-        self.space = spaces.Box(-1.0, 1.0, (env.n_inputs,), np.float32)
+        self.plant = env.plant_spec
+        self.space = spaces.Box(-1.0, 1.0, (self.plant.n_inputs,), np.float32)
 
     def scale(self, action: Any) -> tuple[np.ndarray, np.ndarray]:
         """``(u_cmd, u)``: ``u_max * clip(a, -1, 1)`` and that clipped into the box."""
-        u_cmd = self.env.input_limit * _checked(action, self.env.n_inputs)
+        u_cmd = self.plant.u_max * _checked(action, self.plant.n_inputs)
         return u_cmd, _box_clip(self.env, u_cmd)
 
     def reset(self) -> None:
@@ -161,14 +162,14 @@ class InputRateAction(ActionInterface):
 
     def __init__(self, env: Any) -> None:
         super().__init__(env)
-        if not math.isfinite(env.du_max):
+        if not math.isfinite(self.plant.du_max):
             raise ConfigurationError("action_mode='input_rates' needs a finite rate_limit")
 
     def scale(self, action: Any) -> tuple[np.ndarray, np.ndarray]:
         """``u = clip(u_prev + du_max a, -u_max, u_max)``; ``u_cmd = u`` (never clipped)."""
-        a = _checked(action, self.env.n_inputs)
-        u_max = self.env.input_limit
-        u = np.minimum(np.maximum(self.env.last_input + self.env.du_max * a, -u_max), u_max)
+        a = _checked(action, self.plant.n_inputs)
+        u_max = self.plant.u_max
+        u = np.minimum(np.maximum(self.env.last_input + self.plant.du_max * a, -u_max), u_max)
         return u, u.copy()
 
 
@@ -223,7 +224,7 @@ class TaskAction(ActionInterface):
     def _build(self) -> None:
         """The two QP controllers (without and with the barriers) of ``self._tasks``."""
         env, tasks = self.env, self._tasks
-        kwargs = {"u_max": env.input_limit, "du_max": env.du_max}
+        kwargs = {"u_max": self.plant.u_max, "du_max": self.plant.du_max}
         self._nominal = hierarchical_controller(env.model, tasks._replace(barriers=[]), **kwargs)
         self._ctrl = hierarchical_controller(env.model, tasks, **kwargs) if self.barriers else None
 
@@ -295,7 +296,7 @@ class TaskAction(ActionInterface):
         last = self._last
         if not last:
             return {}
-        tol = 1e-3 * self.env.input_limit
+        tol = 1e-3 * self.plant.u_max
         out = {
             "task": {
                 "setpoint_position": last["setpoint_position"],
@@ -316,7 +317,7 @@ class TaskAction(ActionInterface):
 
     def correction_cost(self) -> float:
         """``||(u - u_nom) / u_max||^2`` of the last step (0 without barriers)."""
-        return (self._last.get("correction_norm", 0.0) / self.env.input_limit) ** 2
+        return (self._last.get("correction_norm", 0.0) / self.plant.u_max) ** 2
 
 
 def _rotation_vector(q: np.ndarray) -> np.ndarray:

@@ -33,6 +33,7 @@ from gymnasium import spaces
 from aiauv_gym._validation import as_vector
 from aiauv_gym.control.barriers import Barrier
 from aiauv_gym.control.context import ControlContext, build_context
+from aiauv_gym.control.plant import PlantSpec
 from aiauv_gym.control.safe_set import InputBox, SafeSet
 from aiauv_gym.envs.actions import ACTION_MODES, make_action_interface
 from aiauv_gym.envs.ocean import OceanConditions
@@ -191,7 +192,8 @@ class AIAUVBaseEnv(gym.Env):
         # observation scale of each barrier value: obstacle [m], actuation index, joints [rad]
         n_j = self.model.n_joints
         self._barrier_scale = np.array([0.5, 0.2] + [0.5] * (2 * n_j))
-        self._box = InputBox(self.input_limit, self.du_max)
+        self._plant_spec = PlantSpec.of(self.model, self.dt, self.rate_limit, self.sigma_min)
+        self._box = self._plant_spec.box
         # the safe set without obstacles; each episode's is this with its obstacles
         self._safe_set_template = SafeSet(
             self.model, (), self.obstacle_margin, self.sigma_min, self.model.params.joint_limits
@@ -314,6 +316,16 @@ class AIAUVBaseEnv(gym.Env):
         their barriers from it.
         """
         return self._safe_set
+
+    @property
+    def plant_spec(self) -> PlantSpec:
+        """The nominal plant, frozen (:class:`~aiauv_gym.control.plant.PlantSpec`).
+
+        Period, substeps, scheme, packed model parameters, input and rate box,
+        actuation bound, joint limits, end-effector offset: what the safety filter,
+        its certificate and the action interfaces read.
+        """
+        return self._plant_spec
 
     @property
     def box(self) -> InputBox:

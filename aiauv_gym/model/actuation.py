@@ -76,6 +76,7 @@ from numba import njit
 
 from aiauv_gym._validation import as_vector
 from aiauv_gym.model import kinematics as kin
+from aiauv_gym.model import packed
 from aiauv_gym.model.vehicle import AIAUV
 
 _JIT = {"cache": True, "nogil": True}
@@ -236,7 +237,12 @@ def thruster_columns(pk: tuple, theta: np.ndarray, second: bool):
         ``(Bt, dBt, ddBt)`` of shapes (6+n, p), (n, 6+n, p), (n, n, 6+n, p); ddBt
         is symmetric in its first two indices (shape (0, 0, 6+n, p) without ``second``).
     """
-    lengths, axes, thr_link, thr_wrench = pk[0], pk[1], pk[7], pk[8]
+    lengths, axes, thr_link, thr_wrench = (
+        pk[packed.LENGTHS],
+        pk[packed.AXES],
+        pk[packed.THRUSTER_LINKS],
+        pk[packed.THRUSTER_WRENCHES],
+    )
     n = axes.shape[0]
     p = thr_link.shape[0]
     nd = 6 + n
@@ -280,7 +286,12 @@ def directional_columns(pk: tuple, theta: np.ndarray, v: np.ndarray):
     Returns:
         ``(Bt, dBt, ddBt[v, v])`` of shapes (6+n, p), (n, 6+n, p), (6+n, p).
     """
-    lengths, axes, thr_link, thr_wrench = pk[0], pk[1], pk[7], pk[8]
+    lengths, axes, thr_link, thr_wrench = (
+        pk[packed.LENGTHS],
+        pk[packed.AXES],
+        pk[packed.THRUSTER_LINKS],
+        pk[packed.THRUSTER_WRENCHES],
+    )
     n = axes.shape[0]
     p = thr_link.shape[0]
     nd = 6 + n
@@ -320,8 +331,8 @@ def directional_columns(pk: tuple, theta: np.ndarray, v: np.ndarray):
 @njit(**_JIT)
 def actuator_matrix_derivatives_kernel(pk: tuple, theta: np.ndarray):
     """Full B (6+n, p+n), dB (n, 6+n, p+n), ddB (n, n, 6+n, p+n) from the packed parameters."""
-    n = pk[1].shape[0]
-    p = pk[7].shape[0]
+    n = pk[packed.AXES].shape[0]
+    p = pk[packed.THRUSTER_LINKS].shape[0]
     nd = 6 + n
     bt, dbt, ddbt = thruster_columns(pk, theta, True)
     b = np.zeros((nd, p + n))
@@ -624,6 +635,27 @@ def actuation_index_directional_kernel(pk: tuple, theta: np.ndarray, v: np.ndarr
 
 
 @njit(**_JIT)
+def actuation_index_gradient(pk: tuple, theta: np.ndarray) -> np.ndarray:
+    """Gradient d sigma_b / d theta (n,) alone: Cholesky solves where G is regular, else adjugate.
+
+    grad_j = sigma tr(G^-1 dG_j) = 2 sigma <G^-1 Bt, dBt_j> (module docstring);
+    near-singular G takes the adjugate form, valid for any G. The certificate's tail
+    bound uses it. No validation: ``theta`` must be a finite float64 array (n,).
+    """
+    bt, dbt, _ = thruster_columns(pk, theta, False)
+    low, sigma, regular = _factor(bt)
+    if not regular:
+        _, grad = _adjugate_gradient(bt, dbt)
+        return grad
+    w = _chol_solve(low, bt)
+    n = dbt.shape[0]
+    grad = np.empty(n)
+    for j in range(n):
+        grad[j] = sigma * (2.0 * _inner(w, dbt[j]))
+    return grad
+
+
+@njit(**_JIT)
 def gram_determinant(b: np.ndarray) -> float:
     """det(B B^T) of a full matrix B (rows <= columns), e.g. ``ctx.terms.B``.
 
@@ -679,5 +711,5 @@ def actuation_index(model: AIAUV, theta: object) -> ActuationIndex:
         NonFiniteError: If theta contains NaN or infinity.
     """
     th = as_vector(theta, model.n_joints, "theta")
-    sigma, grad, hess = actuation_index_kernel(model._pk, th)
+    sigma, grad, hess = actuation_index_kernel(model.packed_params, th)
     return ActuationIndex(float(sigma), grad, hess)

@@ -63,6 +63,7 @@ import numpy as np
 from numba import njit
 
 from aiauv_gym.model import kinematics as kin
+from aiauv_gym.model import packed
 from aiauv_gym.model.params import VehicleParams
 
 _JIT = {"cache": True, "nogil": True}
@@ -71,9 +72,9 @@ _INLINE = {"inline": "always", **_JIT}  # small helpers of hot loops: no call ov
 #: Gravity direction in the NWU world frame (z up).
 GRAVITY_DIRECTION = np.array([0.0, 0.0, -1.0])
 
-ADDED_MASS = 9
+ADDED_MASS = packed.ADDED_MASS
 """Index in ``pk`` of the per-link added-mass matrices M_A,i (L, 6, 6)."""
-CURRENT = 10
+CURRENT = packed.CURRENT
 """Index in ``pk`` of the world-frame current velocity v_c [m/s] (3,)."""
 
 
@@ -367,8 +368,8 @@ WS_F = 21  # three 6-vector scratch rows
 @njit(**_JIT)
 def make_workspace(pk: tuple):
     """Scratch arrays for the allocation-free ``*_ws`` kernels of one vehicle (``pk``)."""
-    n = pk[1].shape[0]
-    p = pk[7].shape[0]
+    n = pk[packed.AXES].shape[0]
+    p = pk[packed.THRUSTER_LINKS].shape[0]
     nd = 6 + n
     n_links = n + 1
     jac = np.zeros((n_links, 6, nd))
@@ -535,7 +536,15 @@ def assemble_ws(x: np.ndarray, pk: tuple, ws: tuple) -> None:
     rots, twist, acc, gam, vc = ws[0], ws[2], ws[3], ws[5], ws[6]
     mom = ws[WS_VEC6][0]
     wr, quat, r3 = ws[WS_WRENCH], ws[WS_QUAT], ws[WS_ROT3]
-    lengths, axes, mi, dlin, dquad, f_coef, m_coef = pk[0], pk[1], pk[2], pk[3], pk[4], pk[5], pk[6]
+    lengths, axes, mi, dlin, dquad, f_coef, m_coef = (
+        pk[packed.LENGTHS],
+        pk[packed.AXES],
+        pk[packed.LINK_INERTIA],
+        pk[packed.LINEAR_DAMPING],
+        pk[packed.QUADRATIC_DAMPING],
+        pk[packed.RESTORING_FORCE],
+        pk[packed.RESTORING_MOMENT],
+    )
     n = axes.shape[0]
     norm = np.sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5] + x[6] * x[6])
     for r in range(4):
@@ -565,13 +574,13 @@ def assemble_ws(x: np.ndarray, pk: tuple, ws: tuple) -> None:
 @njit(**_INLINE)
 def jacobians_ws(pk: tuple, ws: tuple) -> None:
     """The link Jacobians into ``ws[WS_JAC]`` from the rotations :func:`assemble_ws` left."""
-    kin.link_jacobians_into(pk[0], pk[1], ws[WS_ROTS], ws[WS_JAC])
+    kin.link_jacobians_into(pk[packed.LENGTHS], pk[packed.AXES], ws[WS_ROTS], ws[WS_JAC])
 
 
 @njit(**_JIT)
 def bias_ws(pk: tuple, ws: tuple, out: np.ndarray) -> None:
     """The bias C zeta + D zeta + g = sum_i J_i^T w_i into ``out`` (after assemble_ws)."""
-    _chain_sum(pk[0], pk[1], ws[WS_ROTS], ws[WS_WRENCH], ws[WS_F], out)
+    _chain_sum(pk[packed.LENGTHS], pk[packed.AXES], ws[WS_ROTS], ws[WS_WRENCH], ws[WS_F], out)
 
 
 @njit(**_INLINE)
@@ -630,8 +639,8 @@ def accel_ws(x: np.ndarray, u: np.ndarray, pk: tuple, ws: tuple, out: np.ndarray
     :func:`bias_ws`, and M zeta_dot = B u - bias solved with the Cholesky factor (LU if
     it failed, as for a non-finite state, which then raises).
     """
-    n = pk[1].shape[0]
-    thr_link, thr_wrench = pk[7], pk[8]
+    n = pk[packed.AXES].shape[0]
+    thr_link, thr_wrench = pk[packed.THRUSTER_LINKS], pk[packed.THRUSTER_WRENCHES]
     p = thr_link.shape[0]
     wr = ws[WS_WRENCH]
     ext = ws[WS_TMP]  # net link wrenches e_i - w_i (L, 6)
@@ -643,7 +652,7 @@ def accel_ws(x: np.ndarray, u: np.ndarray, pk: tuple, ws: tuple, out: np.ndarray
         link = thr_link[j]
         for s in range(6):
             ext[link, s] += thr_wrench[j, s] * u[j]
-    _chain_sum(pk[0], pk[1], ws[WS_ROTS], ext, ws[WS_F], rhs)
+    _chain_sum(pk[packed.LENGTHS], pk[packed.AXES], ws[WS_ROTS], ext, ws[WS_F], rhs)
     for j in range(n):
         rhs[6 + j] += u[p + j]
     kinematic_rates_into(x, n, ws[WS_QUAT], ws[WS_ROT3], out)
@@ -671,7 +680,7 @@ def generalized_terms(x: np.ndarray, pk: tuple):
     ws = make_workspace(pk)
     assemble_ws(x, pk, ws)
     jacobians_ws(pk, ws)
-    bias = np.empty(6 + pk[1].shape[0])
+    bias = np.empty(6 + pk[packed.AXES].shape[0])
     bias_ws(pk, ws, bias)
     return ws[WS_M], bias, ws[WS_JAC], ws[WS_ROTS]
 
@@ -801,11 +810,11 @@ def control_terms(x: np.ndarray, pk: tuple):
     ``[zeta_drift, zeta_input] = M^-1 [-bias, B]`` from one LU solve.
     """
     m, bias, jac, rots = generalized_terms(x, pk)
-    b = actuator_matrix(jac, pk[7], pk[8])
+    b = actuator_matrix(jac, pk[packed.THRUSTER_LINKS], pk[packed.THRUSTER_WRENCHES])
     rhs = np.empty((b.shape[0], b.shape[1] + 1))
     rhs[:, 0] = -bias
     rhs[:, 1:] = b
     sol = np.linalg.solve(m, rhs)
     quat = _unit_quat(x[3:7])
-    poses = kin.link_poses(pk[0], rots, x[:3].copy(), quat)
+    poses = kin.link_poses(pk[packed.LENGTHS], rots, x[:3].copy(), quat)
     return m, bias, b, sol[:, 0].copy(), sol[:, 1:].copy(), jac, poses

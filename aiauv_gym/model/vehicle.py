@@ -29,6 +29,7 @@ from aiauv_gym.errors import ConfigurationError, NonFiniteError
 from aiauv_gym.model import dynamics as dyn
 from aiauv_gym.model import integrators as integ
 from aiauv_gym.model import kinematics as kin
+from aiauv_gym.model import packed
 from aiauv_gym.model.params import VehicleParams
 
 
@@ -230,7 +231,7 @@ class AIAUV:
         return as_vector(theta, self.n_joints, "theta")
 
     def _rots(self, theta: object) -> np.ndarray:
-        return kin.joint_rotations(self._pk[1], self._theta(theta))
+        return kin.joint_rotations(self._pk[packed.AXES], self._theta(theta))
 
     # ------------------------------------------------------------ kinematics
     def link_poses(self, xi: object) -> np.ndarray:
@@ -241,7 +242,7 @@ class AIAUV:
         """
         xi = self._check_config(xi)
         q = xi[3:7] / np.linalg.norm(xi[3:7])
-        return kin.link_poses(self._pk[0], self._rots(xi[7:]), xi[:3].copy(), q)
+        return kin.link_poses(self._pk[packed.LENGTHS], self._rots(xi[7:]), xi[:3].copy(), q)
 
     def end_effector_pose(self, xi: object) -> np.ndarray:
         """World pose H_e = H_{n+1} A_e of the end-effector (4.27)-(4.28). Shape (4, 4)."""
@@ -252,14 +253,18 @@ class AIAUV:
 
     def link_jacobians(self, theta: object) -> np.ndarray:
         """Body Jacobians J_i, V_i = J_i zeta (4.41)-(4.43). Shape (L, 6, 6+n), rows [v; omega]."""
-        return kin.link_jacobians(self._pk[0], self._pk[1], self._rots(theta))
+        return kin.link_jacobians(
+            self._pk[packed.LENGTHS], self._pk[packed.AXES], self._rots(theta)
+        )
 
     def link_jacobian_derivatives(self, theta: object, theta_dot: object) -> np.ndarray:
         """Time derivatives dJ_i/dt (4.44)-(4.45). Shape (L, 6, 6+n)."""
         rots = self._rots(theta)
-        jac = kin.link_jacobians(self._pk[0], self._pk[1], rots)
+        jac = kin.link_jacobians(self._pk[packed.LENGTHS], self._pk[packed.AXES], rots)
         rate = as_vector(theta_dot, self.n_joints, "theta_dot")
-        return kin.link_jacobian_derivatives(self._pk[0], self._pk[1], rots, jac, rate)
+        return kin.link_jacobian_derivatives(
+            self._pk[packed.LENGTHS], self._pk[packed.AXES], rots, jac, rate
+        )
 
     def _ee_from_head(self, head: np.ndarray) -> np.ndarray:
         out = head.copy()
@@ -278,7 +283,9 @@ class AIAUV:
     def link_twists(self, theta: object, zeta: object) -> tuple[np.ndarray, np.ndarray]:
         """Body twists V_i = J_i zeta and dJ_i/dt zeta of every link. Two arrays of shape (L, 6)."""
         z = as_vector(zeta, self.n_dof, "zeta")
-        return kin.link_twists(self._pk[0], self._pk[1], self._rots(theta), z)
+        return kin.link_twists(
+            self._pk[packed.LENGTHS], self._pk[packed.AXES], self._rots(theta), z
+        )
 
     def kinematic_jacobian(self, q: object) -> np.ndarray:
         """J_xi(q) of (4.7)-(4.10): xi_dot = J_xi zeta. Shape (7+n, 6+n)."""
@@ -296,17 +303,17 @@ class AIAUV:
     # -------------------------------------------------------------- dynamics
     def mass_matrix(self, theta: object) -> np.ndarray:
         """M(theta) = sum_i J_i^T M_i J_i incl. added mass (4.56)-(4.59). Shape (6+n, 6+n)."""
-        return dyn.mass_matrix(self.link_jacobians(theta), self._pk[2])
+        return dyn.mass_matrix(self.link_jacobians(theta), self._pk[packed.LINK_INERTIA])
 
     def coriolis_matrix(self, theta: object, zeta: object) -> np.ndarray:
         """C(theta, zeta) (4.60)-(4.61), with zeta^T (dM/dt - 2C) zeta = 0. Shape (6+n, 6+n)."""
         rots = self._rots(theta)
         z = as_vector(zeta, self.n_dof, "zeta")
-        lengths, axes = self._pk[0], self._pk[1]
+        lengths, axes = self._pk[packed.LENGTHS], self._pk[packed.AXES]
         jac = kin.link_jacobians(lengths, axes, rots)
         djac = kin.link_jacobian_derivatives(lengths, axes, rots, jac, z[6:].copy())
         twist, _ = kin.link_twists(lengths, axes, rots, z)
-        return dyn.coriolis_matrix(jac, djac, twist, self._pk[2])
+        return dyn.coriolis_matrix(jac, djac, twist, self._pk[packed.LINK_INERTIA])
 
     def damping_matrix(self, theta: object, zeta: object) -> np.ndarray:
         """D(theta, zeta) = sum_i J_i^T D_i(V_i) J_i (4.62). Shape (6+n, 6+n).
@@ -316,9 +323,11 @@ class AIAUV:
         """
         rots = self._rots(theta)
         z = as_vector(zeta, self.n_dof, "zeta")
-        jac = kin.link_jacobians(self._pk[0], self._pk[1], rots)
-        twist, _ = kin.link_twists(self._pk[0], self._pk[1], rots, z)
-        return dyn.damping_matrix(jac, twist, self._pk[3], self._pk[4])
+        jac = kin.link_jacobians(self._pk[packed.LENGTHS], self._pk[packed.AXES], rots)
+        twist, _ = kin.link_twists(self._pk[packed.LENGTHS], self._pk[packed.AXES], rots, z)
+        return dyn.damping_matrix(
+            jac, twist, self._pk[packed.LINEAR_DAMPING], self._pk[packed.QUADRATIC_DAMPING]
+        )
 
     def restoring_forces(self, xi: object) -> np.ndarray:
         """Generalised gravity and buoyancy g(xi) (4.63)-(4.65), left-hand side. Shape (6+n,)."""
@@ -331,7 +340,11 @@ class AIAUV:
 
         Thruster columns in [N] / [N m] per N of thrust, joint columns the identity.
         """
-        return dyn.actuator_matrix(self.link_jacobians(theta), self._pk[7], self._pk[8])
+        return dyn.actuator_matrix(
+            self.link_jacobians(theta),
+            self._pk[packed.THRUSTER_LINKS],
+            self._pk[packed.THRUSTER_WRENCHES],
+        )
 
     def terms(self, x: object) -> DynamicsTerms:
         """Mass matrix, bias, B and the control-affine split at state x in one pass."""

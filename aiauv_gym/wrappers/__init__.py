@@ -1,12 +1,15 @@
 """Wrappers of the AIAUV envs: the CBF safety filter, safe-RL interop."""
 
+from aiauv_gym.wrappers.interface import FilterableEnv, check_filterable
 from aiauv_gym.wrappers.safe_rl import EpisodeCost, SafetyGymnasiumStep, SafetyGymnasiumVectorStep
 from aiauv_gym.wrappers.safety_filter import MODES, SafetyFilter
 
 __all__ = [
     "MODES",
     "EpisodeCost",
+    "FilterableEnv",
     "SafetyFilter",
     "SafetyGymnasiumStep",
     "SafetyGymnasiumVectorStep",
+    "check_filterable",
 ]

@@ -42,11 +42,17 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from aiauv_gym.control.input_box import box_interval
+from aiauv_gym.control.plant import PlantSpec
 from aiauv_gym.control.safe_set import SafeSet
 from aiauv_gym.model import actuation as act
 from aiauv_gym.model import dynamics as dyn
 from aiauv_gym.model import integrators as integ
 from aiauv_gym.model import kinematics as kin
+from aiauv_gym.model import packed
+
+index_gradient = act.actuation_index_gradient
+"""Alias of :func:`aiauv_gym.model.actuation.actuation_index_gradient` (moved there)."""
 
 _JIT = {"cache": True, "nogil": True}
 _INLINE = {"inline": "always", **_JIT}  # small helpers of hot loops: no call overhead
@@ -95,7 +101,7 @@ _REASONS = ("certified", "barrier", "horizon", "diverged")
 @njit(**_JIT)
 def _cert_workspace(pk: tuple):
     """Scratch of the certificate kernels: G = B B^T, its Cholesky factor, vectors, flag."""
-    nd = 6 + pk[1].shape[0]
+    nd = 6 + pk[packed.AXES].shape[0]
     return (
         np.empty((nd, nd)),
         np.zeros((nd, nd)),
@@ -112,13 +118,13 @@ def _kinematics_ws(x: np.ndarray, pk: tuple, ws: tuple) -> None:
     The same arithmetic as :func:`aiauv_gym.model.dynamics.assemble_ws` (which also
     fills them), without the dynamics.
     """
-    n = pk[1].shape[0]
+    n = pk[packed.AXES].shape[0]
     quat = ws[dyn.WS_QUAT]
     norm = np.sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5] + x[6] * x[6])
     for r in range(4):
         quat[r] = x[3 + r] / norm
-    kin.joint_rotations_into(pk[1], x[7 : 7 + n], ws[dyn.WS_ROTS])
-    kin.link_jacobians_into(pk[0], pk[1], ws[dyn.WS_ROTS], ws[dyn.WS_JAC])
+    kin.joint_rotations_into(pk[packed.AXES], x[7 : 7 + n], ws[dyn.WS_ROTS])
+    kin.link_jacobians_into(pk[packed.LENGTHS], pk[packed.AXES], ws[dyn.WS_ROTS], ws[dyn.WS_JAC])
 
 
 @njit(**_INLINE)
@@ -128,9 +134,11 @@ def _actuation_ws(pk: tuple, ws: tuple, cws: tuple) -> float:
     Where Cholesky fails (G numerically singular) det G comes from LU, as
     ``np.linalg.det`` gives it, and the flag ``cws[4][0]`` is 0.
     """
-    p = pk[7].shape[0]
+    p = pk[packed.THRUSTER_LINKS].shape[0]
     b = ws[dyn.WS_B]
-    dyn.actuator_matrix_into(ws[dyn.WS_JAC], pk[7], pk[8], b)
+    dyn.actuator_matrix_into(
+        ws[dyn.WS_JAC], pk[packed.THRUSTER_LINKS], pk[packed.THRUSTER_WRENCHES], b
+    )
     g, low, flag = cws[0], cws[1], cws[4]
     nd = b.shape[0]
     for a in range(nd):  # G = Bt Bt^T + diag(0_6, I_n): the joint columns are (0; I)
@@ -154,21 +162,17 @@ def _actuation_ws(pk: tuple, ws: tuple, cws: tuple) -> float:
 
 @njit(**_JIT)
 def _barriers_ws(
-    x: np.ndarray,
-    pk: tuple,
-    ws: tuple,
-    cws: tuple,
-    ee_offset: float,
-    centers: np.ndarray,
-    clearances: np.ndarray,
-    sigma_min: float,
-    limits: np.ndarray,
-    out: np.ndarray,
+    x: np.ndarray, pk: tuple, ws: tuple, cws: tuple, safe_set: tuple, out: np.ndarray
 ) -> None:
-    """Every env barrier at x into ``out`` from the kinematics ``ws`` holds for x."""
-    n = pk[1].shape[0]
+    """Every env barrier at x into ``out`` from the kinematics ``ws`` holds for x.
+
+    ``safe_set`` is :meth:`SafeSet.kernel_args` as a tuple; ``out`` in its canonical
+    order (obstacles, actuation index, joint lower limits, joint upper limits).
+    """
+    ee_offset, centers, clearances, sigma_min, limits = safe_set
+    n = pk[packed.AXES].shape[0]
     poses = ws[dyn.WS_POSES]
-    kin.link_poses_into(pk[0], ws[dyn.WS_ROTS], x, ws[dyn.WS_QUAT], poses)
+    kin.link_poses_into(pk[packed.LENGTHS], ws[dyn.WS_ROTS], x, ws[dyn.WS_QUAT], poses)
     head = poses[n]
     k = centers.shape[0]
     for i in range(k):
@@ -184,25 +188,21 @@ def _barriers_ws(
 
 
 @njit(**_JIT)
-def barrier_values(
-    x: np.ndarray,
-    pk: tuple,
-    ee_offset: float,
-    centers: np.ndarray,
-    clearances: np.ndarray,
-    sigma_min: float,
-    limits: np.ndarray,
-    out: np.ndarray,
-) -> np.ndarray:
-    """Every env barrier at x, in the env's order (obstacles, index, lower, upper).
+def barrier_values(x: np.ndarray, pk: tuple, safe_set: tuple, out: np.ndarray) -> np.ndarray:
+    """Every barrier of the safe set at x, in its canonical order.
 
-    Writes ``out`` (shape (k + 1 + 2n,)) and returns ``B(theta)`` (shape (6+n, p+n)).
+    Args:
+        x: State. Shape (29,).
+        pk: Packed model parameters (:attr:`PlantSpec.params`).
+        safe_set: ``tuple(SafeSet.kernel_args())``.
+        out: Written with the values. Shape (k + 1 + 2n,).
+
+    Returns:
+        ``B(theta)``. Shape (6+n, p+n).
     """
     ws = dyn.make_workspace(pk)
     _kinematics_ws(x, pk, ws)
-    _barriers_ws(
-        x, pk, ws, _cert_workspace(pk), ee_offset, centers, clearances, sigma_min, limits, out
-    )
+    _barriers_ws(x, pk, ws, _cert_workspace(pk), safe_set, out)
     return ws[dyn.WS_B]
 
 
@@ -222,7 +222,7 @@ def _brake_ws(
 
     Returns ``(unclipped, energy)``; ``u`` must not alias ``u_prev``.
     """
-    n = pk[1].shape[0]
+    n = pk[packed.AXES].shape[0]
     nd = 6 + n
     m_mat, b = ws[dyn.WS_M], ws[dyn.WS_B]
     vec = cws[2]
@@ -248,8 +248,7 @@ def _brake_ws(
         acc = 0.0
         for i in range(nd):
             acc += b[i, j] * y[i]
-        lo = max(u_prev[j] - du_max, -u_max)
-        hi = min(u_prev[j] + du_max, u_max)
+        lo, hi = box_interval(u_prev[j], du_max, u_max)
         if acc < lo:
             acc = lo
             unclipped = False
@@ -315,26 +314,6 @@ def _inv_quad(low: np.ndarray, a: np.ndarray, y: np.ndarray) -> float:
 
 
 @njit(**_JIT)
-def index_gradient(pk: tuple, theta: np.ndarray) -> np.ndarray:
-    """Gradient d sigma_b / d theta (n,): Cholesky solves where G is regular, else adjugate.
-
-    grad_j = sigma tr(G^-1 dG_j) = 2 sigma <G^-1 Bt, dBt_j> (``actuation`` module doc);
-    near-singular G takes the adjugate form, valid for any G.
-    """
-    bt, dbt, _ = act.thruster_columns(pk, theta, False)
-    low, sigma, regular = act._factor(bt)
-    if not regular:
-        _, grad = act._adjugate_gradient(bt, dbt)
-        return grad
-    w = act._chol_solve(low, bt)
-    n = dbt.shape[0]
-    grad = np.empty(n)
-    for j in range(n):
-        grad[j] = sigma * (2.0 * act._inner(w, dbt[j]))
-    return grad
-
-
-@njit(**_JIT)
 def _tail_holds_ws(
     x: np.ndarray,
     pk: tuple,
@@ -355,7 +334,7 @@ def _tail_holds_ws(
     """
     if ws[dyn.WS_FLAGS][0] != 1:
         return False  # M not factored (not numerically positive definite): no bound
-    n = pk[1].shape[0]
+    n = pk[packed.AXES].shape[0]
     nd = 6 + n
     low = ws[dyn.WS_LOW]
     y = cws[2][3]
@@ -378,7 +357,7 @@ def _tail_holds_ws(
         for i in range(k):
             if gaps[i] < q:
                 return False
-    grad = index_gradient(pk, x[7 : 7 + n])
+    grad = act.actuation_index_gradient(pk, x[7 : 7 + n])
     a = cws[2][2]
     for i in range(6):
         a[i] = 0.0
@@ -397,12 +376,14 @@ def substep(x: np.ndarray, u: np.ndarray, h: float, method: int, pk: tuple) -> n
 
 
 @njit(**_JIT)
-def predict(x: np.ndarray, u: np.ndarray, dt: float, n_sub: int, method: int, pk: tuple):
+def predict(x: np.ndarray, u: np.ndarray, plant: tuple):
     """The state after one control period, by the rollout's own stepping code.
 
-    Like the rollout, each substep's k1 comes from the model terms evaluated at the
-    substep's start for the barriers (``k1_ready``).
+    ``plant`` is :meth:`PlantSpec.kernel_args`. Like the rollout, each substep's k1
+    comes from the model terms evaluated at the substep's start for the barriers
+    (``k1_ready``).
     """
+    dt, n_sub, method, pk, _, _ = plant
     h = dt / n_sub
     ws = dyn.make_workspace(pk)
     x = x.copy()
@@ -421,26 +402,28 @@ def predict(x: np.ndarray, u: np.ndarray, dt: float, n_sub: int, method: int, pk
 def rollout(
     x0: np.ndarray,
     u0: np.ndarray,
-    dt: float,
-    n_sub: int,
-    method: int,
-    pk: tuple,
-    ee_offset: float,
-    centers: np.ndarray,
-    clearances: np.ndarray,
-    sigma_min: float,
-    limits: np.ndarray,
+    plant: tuple,
+    safe_set: tuple,
     margins: np.ndarray,
-    gain: float,
-    tail_factor: float,
-    du_max: float,
-    u_max: float,
-    max_steps: int,
+    backup: tuple,
     plan: np.ndarray,
     period_min: np.ndarray,
     states: np.ndarray,
 ):
     """Apply ``u0`` for one period, then brake until the tail bound holds.
+
+    Args:
+        x0: Start state. Shape (29,).
+        u0: Candidate input, inside the box around the held input [N, N m]. Shape (m,).
+        plant: :meth:`PlantSpec.kernel_args` ``(dt, n_substeps, method, pk, u_max,
+            du_max)``.
+        safe_set: ``tuple(SafeSet.kernel_args())`` ``(ee_offset, centers, clearances,
+            sigma_min, limits)``.
+        margins: Margin vector, canonical order. Shape (k + 1 + 2n,).
+        backup: :class:`BackupArgs` as a tuple ``(brake_rate, tail_factor, max_steps)``.
+        plan: Output: the inputs of each period, at least ``max_steps`` rows.
+        period_min: Output: lowest ``h - margin`` of each period (``max_steps``,).
+        states: Output: the state after each period, at least ``max_steps`` rows.
 
     At every substep every barrier must keep ``h_i >= margins_i``. After each period the
     rollout ends, certified, once the brake is inside the box (unclipped) and every
@@ -454,8 +437,11 @@ def rollout(
     lowest ``h_i - margin_i`` of each period (down to the failure) and ``states[s]`` the
     state after period s, for every period completed.
     """
+    dt, n_sub, method, pk, u_max, du_max = plant
+    gain, tail_factor, max_steps = backup
+    ee_offset = safe_set[0]
     nb = margins.shape[0]
-    k = centers.shape[0]
+    k = safe_set[1].shape[0]
     h = dt / n_sub
     ws = dyn.make_workspace(pk)
     cws = _cert_workspace(pk)
@@ -481,7 +467,7 @@ def rollout(
             dyn.assemble_ws(x, pk, ws)  # for the barriers, the brake and the next k1
             dyn.factor_ws(ws)
             dyn.jacobians_ws(pk, ws)
-            _barriers_ws(x, pk, ws, cws, ee_offset, centers, clearances, sigma_min, limits, vals)
+            _barriers_ws(x, pk, ws, cws, safe_set, vals)
             for i in range(nb):
                 gap = vals[i] - margins[i]
                 if gap < period:
@@ -510,12 +496,27 @@ def _same_bits(a: np.ndarray, b: object) -> bool:
     return a.shape == b.shape and a.tobytes() == b.tobytes()
 
 
+class BackupArgs(NamedTuple):
+    """The brake backup as the compiled rollout takes it (pass ``tuple(args)``).
+
+    Attributes:
+        brake_rate: K [1/s] of the brake ``B^+ (-K M zeta)``.
+        tail_factor: Safety factor of the tail bound (>= 1).
+        max_steps: Longest rollout [control periods].
+    """
+
+    brake_rate: float
+    tail_factor: float
+    max_steps: int
+
+
 class BackupCertifier:
     """Certify inputs of an AIAUV env against its own barriers with the brake backup.
 
     Args:
-        env: The unwrapped AIAUV env (its ``model``, ``dt``, ``obstacles``,
-            ``sigma_min``, ``obstacle_margin``, ``input_limit``, ``du_max``).
+        env: The unwrapped AIAUV env; only its :attr:`~AIAUVBaseEnv.plant_spec` and
+            :attr:`~AIAUVBaseEnv.safe_set` are read (:meth:`from_specs` takes those
+            directly).
         margins: Margin per barrier kind that the rollout must keep, keys
             ``"obstacle"`` [m], ``"actuation_index"`` [-], ``"joint_limits"`` [rad];
             missing keys are 0 (the env's own barrier h >= 0). A disturbance bound
@@ -534,22 +535,40 @@ class BackupCertifier:
         tail_factor: float = DEFAULT_TAIL_FACTOR,
         max_steps: int = DEFAULT_MAX_STEPS,
     ) -> None:
-        model = env.model
-        self._pk = model._pk
-        self._method = int(model._method)
-        self._n_sub = max(1, math.ceil(env.dt / model.max_substep - 1e-9))
-        self._dt = float(env.dt)
-        self._u_max = float(env.input_limit)
-        self._du_max = float(env.du_max)
+        self._setup(env.plant_spec, env.safe_set, margins, brake_rate, tail_factor, max_steps)
+
+    @classmethod
+    def from_specs(
+        cls,
+        plant: PlantSpec,
+        safe_set: SafeSet,
+        margins: dict[str, float] | None = None,
+        brake_rate: float = DEFAULT_BRAKE_RATE,
+        tail_factor: float = DEFAULT_TAIL_FACTOR,
+        max_steps: int = DEFAULT_MAX_STEPS,
+    ) -> BackupCertifier:
+        """A certifier of ``plant`` (e.g. :meth:`PlantSpec.with_current`) and ``safe_set``."""
+        out = cls.__new__(cls)
+        out._setup(plant, safe_set, margins, brake_rate, tail_factor, max_steps)
+        return out
+
+    def _setup(self, plant, safe_set, margins, brake_rate, tail_factor, max_steps) -> None:
+        self.plant = plant
+        self._plant_args = plant.kernel_args()
+        self._pk = plant.params
         self.brake_rate = float(brake_rate)
         self.tail_factor = float(tail_factor)
         self.max_steps = int(max_steps)
         self._margin_by_kind = {} if margins is None else dict(margins)
-        self._plan = np.zeros((self.max_steps, model.n_inputs))
+        self._plan = np.zeros((self.max_steps, plant.n_inputs))
         self._period_min = np.zeros(self.max_steps)
-        self._states = np.zeros((self.max_steps, model.n_state))
+        self._states = np.zeros((self.max_steps, plant.n_state))
         self._last_ok: tuple | None = None
-        self.set_safe_set(env.safe_set)
+        self.set_safe_set(safe_set)
+
+    def backup_args(self) -> BackupArgs:
+        """The brake backup's settings as the rollout takes them."""
+        return BackupArgs(self.brake_rate, self.tail_factor, self.max_steps)
 
     def set_safe_set(self, safe_set: SafeSet) -> None:
         """Certify against ``safe_set`` (the env's, :attr:`AIAUVBaseEnv.safe_set`) from now on.
@@ -559,10 +578,7 @@ class BackupCertifier:
         """
         self._last_ok = None
         self.safe_set = safe_set
-        args = safe_set.kernel_args()
-        self._ee_offset = args.ee_offset
-        self._centers, self._clear = args.centers, args.clearances
-        self._sigma_min, self._limits = args.sigma_min, args.limits
+        self._set_args = safe_set.kernel_args().as_tuple()
         self._margins = safe_set.margin_vector(self._margin_by_kind)
 
     def set_obstacles(self, obstacles, obstacle_margin: float) -> None:
@@ -593,21 +609,10 @@ class BackupCertifier:
         code, lowest, steps = rollout(
             x,
             u,
-            self._dt,
-            self._n_sub,
-            self._method,
-            self._pk,
-            self._ee_offset,
-            self._centers,
-            self._clear,
-            self._sigma_min,
-            self._limits,
+            self._plant_args,
+            self._set_args,
             margins,
-            self.brake_rate,
-            self.tail_factor,
-            self._du_max,
-            self._u_max,
-            self.max_steps,
+            (self.brake_rate, self.tail_factor, self.max_steps),
             self._plan,
             self._period_min,
             self._states,
@@ -696,21 +701,20 @@ class BackupCertifier:
         Returns:
             Whether the prediction was handed over.
         """
+        plant = self.plant
         if (
-            getattr(model, "_pk", None) is not self._pk
-            or int(model._method) != self._method
-            or model.substeps(self._dt) != self._n_sub
+            getattr(model, "packed_params", None) is not self._pk
+            or model.integrator_index != plant.method
+            or model.substeps(plant.dt) != plant.n_substeps
         ):
             return False
-        model.remember_step(x, u, self._dt, next_state)
+        model.remember_step(x, u, plant.dt, next_state)
         return True
 
     def predict(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """The state one control period after x with u, as the rollout predicts it."""
         u = np.ascontiguousarray(u, dtype=np.float64)
-        return predict(
-            np.array(x, dtype=np.float64), u, self._dt, self._n_sub, self._method, self._pk
-        )
+        return predict(np.array(x, dtype=np.float64), u, self._plant_args)
 
     def brake(self, x: np.ndarray, u_prev: np.ndarray) -> np.ndarray:
         """The brake input at state ``x`` after ``u_prev`` (inside the box)."""
@@ -719,22 +723,13 @@ class BackupCertifier:
             self._pk,
             self.brake_rate,
             np.asarray(u_prev, dtype=np.float64),
-            self._du_max,
-            self._u_max,
+            self.plant.du_max,
+            self.plant.u_max,
         )
         return u
 
     def barrier_values(self, x: np.ndarray) -> np.ndarray:
         """The env's barrier values at x, computed by the certificate's kernel."""
         vals = np.empty(self._margins.shape[0])
-        barrier_values(
-            x,
-            self._pk,
-            self._ee_offset,
-            self._centers,
-            self._clear,
-            self._sigma_min,
-            self._limits,
-            vals,
-        )
+        barrier_values(np.asarray(x, dtype=np.float64), self._pk, self._set_args, vals)
         return vals

@@ -90,6 +90,7 @@ from aiauv_gym.wrappers.certificate import (
     DEFAULT_TAIL_FACTOR,
     BackupCertifier,
 )
+from aiauv_gym.wrappers.interface import check_filterable
 
 MODES = ("single", "hierarchical")
 BARRIER_MODELS = ("rate_aware", "ecbf")
@@ -136,7 +137,8 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
             is always in :attr:`last_filter_time_s`.
 
     Raises:
-        ConfigurationError: For an env without the AIAUV attributes, an action wrapper
+        ConfigurationError: For an env without the members of
+            :class:`~aiauv_gym.wrappers.interface.FilterableEnv`, an action wrapper
             below the filter, a bad mode, barrier model or margin.
         NonFiniteError: From :meth:`step`, for a NaN or infinite action.
         RuntimeError: From :meth:`step`, if the env did not apply the filtered input.
@@ -178,10 +180,7 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
             record_timing=record_timing,
         )
         gym.Wrapper.__init__(self, env)
-        base = env.unwrapped
-        for attr in ("obstacles", "context", "scale_action", "set_next_input", "du_max"):
-            if not hasattr(base, attr):
-                raise ConfigurationError(f"SafetyFilter needs an AIAUV env; {base!r} has no {attr}")
+        base = check_filterable(env.unwrapped)
         _refuse_action_wrappers(env)
         if mode not in MODES:
             raise ConfigurationError(f"mode must be one of {MODES}, got {mode!r}")
@@ -191,8 +190,9 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
             )
         self.mode = mode
         self.barrier_model = barrier_model
-        self._rate_aware = RateAwareECBF(base.model, base.dt, poles)
-        self.m = base.n_inputs
+        self.plant = base.plant_spec
+        self._rate_aware = RateAwareECBF(base.model, self.plant.dt, poles)
+        self.m = self.plant.n_inputs
         self.W = self._weight_matrix(weights)
         if not (0 < intervention_tol < 1):
             raise ConfigurationError(f"intervention_tol must be in (0, 1), got {intervention_tol}")
@@ -201,7 +201,7 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self.tightening = check_margins(
             DEFAULT_TIGHTENING if tightening is None else tightening, "tightening"
         )
-        default_margins = getattr(base, "disturbance_margins", {})
+        default_margins = base.disturbance_margins
         self.margins = check_margins(default_margins if margins is None else margins, "margins")
         if not (brake_rate > 0 and tail_factor >= 1 and int(max_rollout_steps) >= 2):
             raise ConfigurationError(
@@ -282,7 +282,7 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
                 "filter and the base env changes actions or steps another env"
             )
         diff = u_safe - u_rl
-        u_max = base.input_limit
+        u_max = self.plant.u_max
         gap = math.sqrt(float(diff @ diff))
         safety = {
             "proposed_action": proposed,
@@ -322,7 +322,7 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
         base = self.env.unwrapped
         # the state the env lets its feedback read: the true one, or with
         # feedback="estimated" the noisy estimate (the guarantee needs the true state)
-        x = base.feedback_state if hasattr(base, "feedback_state") else base.state
+        x = base.feedback_state
         u_prev = base.last_input
         cert = self.certifier
         margins = self._step_margins(x)
@@ -406,7 +406,7 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
         """The CBF-QP projection of ``u_rl`` (``None`` if the QP found no answer)."""
         base = self.env.unwrapped
         obj = Objective(self.W, -2.0 * self.W @ u_rl)
-        ctx = base.feedback_context if hasattr(base, "feedback_context") else base.context
+        ctx = base.feedback_context
         levels = self._levels(self.filter_barriers(), ctx, u_prev)
         shapes = tuple(LevelShape.of(level) for level in levels)
         if self._qp is None or shapes != self._shapes:
@@ -416,8 +416,8 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
             self._qp = HierarchicalQP(
                 self.m,
                 shapes,
-                base.input_limit,
-                base.du_max,
+                self.plant.u_max,
+                self.plant.du_max,
                 backend=self.backend,
                 soften=False,
                 confirm_infeasible=False,
@@ -433,8 +433,7 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
             u, status = (res.u if res.rung == 0 else None), res.status
         if u is None:
             return None, status
-        lo, hi = base.input_box()
-        return np.minimum(np.maximum(u, lo), hi), status
+        return self.plant.box.clip(u, u_prev), status
 
     # ------------------------------------------------------------- internals
     def rows(self, ctx, u_prev: np.ndarray) -> list[list[BarrierRow]]:

@@ -43,7 +43,7 @@ class ActuationIndexBarrier(Barrier):
         if not (sigma_min >= 0 and np.isfinite(sigma_min)):
             raise ParameterError(f"sigma_min must be >= 0, got {sigma_min}")
         self.sigma_min = float(sigma_min)
-        self._pk = model._pk
+        self.packed_params = model.packed_params
 
     def values(self, ctx: ControlContext) -> np.ndarray:
         """H = det(B B^T) - sigma_min from the context's B alone (no derivatives)."""
@@ -54,7 +54,9 @@ class ActuationIndexBarrier(Barrier):
         rate = np.ascontiguousarray(ctx.zeta[6:])
         # Only theta_dot^T Hess theta_dot enters the row: the directional kernel gives it
         # without the full Hessian (same value, about 2x cheaper).
-        sigma, grad, curvature = actuation_index_directional_kernel(self._pk, ctx.theta, rate)
+        sigma, grad, curvature = actuation_index_directional_kernel(
+            self.packed_params, ctx.theta, rate
+        )
         jac = np.zeros((1, ctx.n_dof))
         jac[0, 6:] = grad
         return BarrierOutput(

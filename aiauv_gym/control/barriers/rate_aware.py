@@ -83,7 +83,7 @@ from aiauv_gym.control.barriers.obstacle import SphereObstacleBarrier
 from aiauv_gym.control.context import ControlContext, build_context
 from aiauv_gym.control.hierarchy import BarrierRow
 from aiauv_gym.errors import NonFiniteError, ParameterError
-from aiauv_gym.model import AIAUV
+from aiauv_gym.model import AIAUV, packed
 from aiauv_gym.model import dynamics as dyn
 from aiauv_gym.model import kinematics as kin
 from aiauv_gym.model.actuation import actuation_index_directional_kernel
@@ -213,8 +213,8 @@ class RateAwareECBF:
         centers, clearances, sigma_min, limits = plan
         terms = ctx.terms
         a, b = _stacked_rows_kernel(
-            self.model._pk,
-            self.model._ee_offset,
+            self.model.packed_params,
+            self.model.ee_offset,
             ctx.x,
             terms.zeta_input,
             terms.zeta_drift,
@@ -250,7 +250,7 @@ class RateAwareECBF:
             k >= 0
             and all(type(b) is SphereObstacleBarrier for b in obstacles)
             and type(index[0]) is ActuationIndexBarrier
-            and index[0]._pk is self.model._pk
+            and index[0].packed_params is self.model.packed_params
             and type(joints[0]) is JointLimitBarriers
             and joints[0].n_joints == n
         ):
@@ -413,7 +413,7 @@ def _stacked_rows_kernel(
     ``x + eps x_dot`` (the arithmetic of :func:`build_context`: the model terms, the
     link twists, the end-effector frame), the outputs there, then :func:`_row_bounds`.
     """
-    n = pk[1].shape[0]
+    n = pk[packed.AXES].shape[0]
     nd = 6 + n
     nc = 7 + n
     nb = centers.shape[0] + 1 + 2 * n
@@ -449,8 +449,8 @@ def _stacked_rows_kernel(
     x_eps = x + eps * x_dot
     _, _, _, drift_e, input_e, links, poses = dyn.control_terms(x_eps, pk)
     zeta_e = np.ascontiguousarray(x_eps[nc:])
-    rots = kin.joint_rotations(pk[1], x_eps[7:nc].copy())
-    _, link_acc = kin.link_twists(pk[0], pk[1], rots, zeta_e)
+    rots = kin.joint_rotations(pk[packed.AXES], x_eps[7:nc].copy())
+    _, link_acc = kin.link_twists(pk[packed.LENGTHS], pk[packed.AXES], rots, zeta_e)
     jac_e = np.empty((6, nd))
     _ee_from_head_into(links[n], offset, jac_e)
     head = poses[n]
