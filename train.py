@@ -307,7 +307,7 @@ def main(argv: list[str] | None = None) -> Path:
     """Train, evaluate, write ``summary.json``; returns the output folder."""
     args = parse_args(argv)
     # small MLPs beside subprocess envs: one torch thread is faster than two that
-    # fight the envs for the cores (SAC 116 vs 32 steps/s here, docs/benchmarks.md)
+    # fight the envs for the cores (measured in docs/benchmarks.md)
     torch.set_num_threads(max(1, args.torch_threads))
     hp_file = args.hyperparams or ROOT / "hyperparams" / f"{args.algo}.yml"
     hp = load_hyperparams(hp_file, args.env_id)

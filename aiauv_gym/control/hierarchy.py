@@ -173,7 +173,7 @@ class HardBarrierLevel(NamedTuple):
     Attributes:
         a: Row matrix. Shape (k, m).
         b: Lower bounds. Shape (k,).
-        names: One label per row, or empty (``barrier0``, ``barrier1``, ...).
+        names: One label per row, or empty (then ``"barrier0"``, ``"barrier1"``, ...).
     """
 
     a: np.ndarray
@@ -230,6 +230,11 @@ class HierarchyResult(NamedTuple):
     level_times_s: tuple[float, ...]
     dropped_levels: tuple[int, ...]
     message: str
+
+    @property
+    def fallback(self) -> int:
+        """:attr:`rung` under the name of its ladder (``info["task"]["fallback"]``)."""
+        return self.rung
 
 
 class _Rows(NamedTuple):

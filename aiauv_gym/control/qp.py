@@ -36,17 +36,12 @@ Solver answers are accepted only if finite and within :data:`FEASIBILITY_TOL` in
 with tolerances :data:`CLARABEL_TOL` = 1e-9, because the hierarchy's carried rows
 have right-hand sides of order 1e3 and leave a very thin feasible set.
 
-Choice of the default (``benchmarks/bench_qp.py``, 3000 random feasible QPs of the
-thesis size, 19 variables, 22 rows plus the box, one shared x86_64 core): median
-per solve 0.10 ms for DAQP warm-started (p95 0.17 ms), 0.48 ms for persistent
-Clarabel, 2.0 ms for cvxpy with Parameters and 5.0 ms for cvxpy rebuilt each
-solve. All four agreed on the objective to 1.3e-8 relative; the largest absolute
-violation was 3e-13 for DAQP and 7e-8 for Clarabel; no DAQP fallback was needed.
-On the two-level hierarchy (5.81)-(5.82) DAQP took 0.33 ms per control step
-against 1.18 ms for Clarabel (and 32 ms for cvxpy rebuilt), and Clarabel missed
-the acceptance test on one degenerate level-2 QP in 3000 where DAQP did not.
-Being 5x faster, at least as accurate, and backed by Clarabel when its exit flag
-is not optimal, ``"daqp"`` is :data:`DEFAULT_BACKEND`.
+Choice of the default: on random feasible QPs of the thesis's size and on the
+two-level hierarchy (5.81)-(5.82), warm-started DAQP is several times faster than
+Clarabel kept persistent and far faster than cvxpy, at least as accurate, and
+backed by Clarabel when its exit flag is not optimal, so ``"daqp"`` is
+:data:`DEFAULT_BACKEND` (the measurements, with their command
+``python benchmarks/bench_qp.py``, are in ``docs/benchmarks.md``).
 
 :func:`solve_with_cvxpy` is the readable reference (the oracle of the tests and
 benchmarks) and :class:`CvxpyParamQP` its persistent, Parameter-based variant.

@@ -16,9 +16,9 @@ input the env applies, inside the env's input and rate box
   bound, ``u_k = clip(u_{k-1} + du_max a, -u_max, u_max)``: always inside the box, so
   the rate clip never acts.
 * ``"task"``: ``Box(-1, 1, (6,))``, an end-effector set-point offset in the base
-  frame: ``a[:3]`` moves the position set-point ``p_e + R_b (s_p a[:3])`` (``s_p`` =
+  frame: ``a[:3]`` moves the position set-point ``p_e + R_b (s_p a[:3])`` (:math:`s_p` =
   ``task_position_step``, 0.1 m), ``a[3:]`` turns the attitude set-point by the
-  rotation vector ``R_b (s_a a[3:])`` (``s_a`` = ``task_attitude_step``, 0.2 rad) from
+  rotation vector ``R_b (s_a a[3:])`` (:math:`s_a` = ``task_attitude_step``, 0.2 rad) from
   the current end-effector attitude. The thesis's hierarchical CLF-ECBF QP
   controller (:func:`aiauv_gym.control.hierarchical_controller`; level 1: barriers
   and the end-effector tasks, level 2: base held at its start and joint-rate
@@ -29,8 +29,8 @@ input the env applies, inside the env's input and rate box
   ``info["safety"]["correction_norm"] = ||u - u_nom||`` reports how far the
   barriers made it depart from the command.
 * ``"task_rates"``: ``Box(-1, 1, (6,))``, the *rate* of a persistent end-effector
-  set-point: ``a[:3]`` moves it by ``R_b (s_p a[:3])`` per step (``s_p`` 0.01 m, so at
-  most 0.1 m/s per axis) and ``a[3:]`` turns it by ``R_b (s_a a[3:])`` (``s_a`` 0.02
+  set-point: ``a[:3]`` moves it by ``R_b (s_p a[:3])`` per step (:math:`s_p` 0.01 m, so at
+  most 0.1 m/s per axis) and ``a[3:]`` turns it by ``R_b (s_a a[3:])`` (:math:`s_a` 0.02
   rad), ``a = 0`` holds it; a leash keeps it within ``task_leash`` (0.1 m, 0.2 rad) of
   the end-effector, so it never runs away from a vehicle that cannot follow. The same
   QP as ``"task"`` tracks it. The observation gains two blocks,
@@ -281,7 +281,7 @@ class TaskAction(ActionInterface):
             "setpoint_position": p_sp,
             "setpoint_quaternion": q_sp,
             "correction_norm": math.sqrt(float(diff @ diff)),
-            "fallback_rung": int(step.qp.rung),
+            "fallback": int(step.qp.rung),
             "qp_status": step.qp.status,
             "box_clipped": bool(np.max(np.abs(gap)) > 1e-9),
         }
@@ -292,27 +292,35 @@ class TaskAction(ActionInterface):
         return bool(self._last.get("box_clipped", False))
 
     def info(self) -> dict[str, Any]:
-        """``info["task"]`` (set-points, QP status) and ``info["safety"]`` (departure)."""
+        """``info["task"]``: set-points, QP status and fallback, the barriers' departure.
+
+        Schema in ``docs/api.md``. The barrier entries (``intervened``,
+        ``correction_norm``, ``nominal_input``, ``applied_input``) are also in
+        ``info["safety"]`` when no :class:`~aiauv_gym.wrappers.SafetyFilter` wraps the
+        env (deprecated there: ``info["safety"]`` is the filter's; removed in 0.5), and
+        ``fallback_rung`` is ``fallback``'s deprecated name (removed in 0.5).
+        """
         last = self._last
         if not last:
             return {}
-        tol = 1e-3 * self.plant.u_max
-        out = {
-            "task": {
-                "setpoint_position": last["setpoint_position"],
-                "setpoint_quaternion": last["setpoint_quaternion"],
-                "qp_status": last["qp_status"],
-                "fallback_rung": last["fallback_rung"],
-            }
+        task = {
+            "setpoint_position": last["setpoint_position"],
+            "setpoint_quaternion": last["setpoint_quaternion"],
+            "qp_status": last["qp_status"],
+            "fallback": last["fallback"],
+            "fallback_rung": last["fallback"],  # deprecated name (0.4), removed in 0.5
         }
+        out = {"task": task}
         if self.barriers:
-            out["safety"] = {
-                "intervened": last["correction_norm"] > tol,
+            qp_safety = {
+                "intervened": last["correction_norm"] > 1e-3 * self.plant.u_max,
                 "correction_norm": last["correction_norm"],
                 "nominal_input": last["u_cmd"].copy(),
                 "applied_input": last["u"].copy(),
-                "fallback_rung": last["fallback_rung"],
             }
+            task.update(qp_safety)
+            # deprecated location (0.4), removed in 0.5: info["safety"] is the filter's
+            out["safety"] = {**qp_safety, "fallback_rung": last["fallback"]}
         return out
 
     def correction_cost(self) -> float:

@@ -87,9 +87,9 @@ class AIAUVBaseEnv(gym.Env):
         render_mode: ``None``, ``"rgb_array"`` or ``"human"``.
         dt: Control period [s].
         max_substep: Largest integration substep of the model [s]. The default 0.025
-            (four RK4 substeps per 0.1-s step) matches a 0.005-s reference to about 1e-5 m
-            over 300 filtered steps, as 0.02 does (``docs/benchmarks.md``); 0.05 diverges
-            under full-scale random inputs.
+            (four RK4 substeps per 0.1-s step) matches a fine-step reference as well as
+            0.02 does; 0.05 diverges under full-scale random inputs (measurements in
+            ``docs/benchmarks.md``).
         rate_limit: Input rate bound [N/s] (and [N m/s]); ``inf`` for none.
         sigma_min: Smallest allowed actuation index det(B B^T).
         obstacle_margin: Clearance added to the obstacle radius [m].

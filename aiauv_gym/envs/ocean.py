@@ -114,10 +114,10 @@ class ObservationNoise:
     ``x_hat_k = x_{k-delay} + bias + std * n_k``, n_k ~ N(0, I) drawn per step, with
     the quaternion renormalised (where it has noise or bias); before ``delay`` steps
     have passed the reset state stands in. The observation is the env's observation
-    at ``x_hat_k`` (gravity direction, end-effector errors, obstacle position, base
+    at ``x_hat`` (gravity direction, end-effector errors, obstacle position, base
     position error and barrier values all from the estimate; the previous input is
     known exactly), plus ``observation_std * m_k`` (m_k ~ N(0, I), not delayed) if
-    given, then clipped to the observation space. ``x_hat_k`` is the env's
+    given, then clipped to the observation space. ``x_hat`` is the env's
     ``estimated_state``.
 
     Attributes:

@@ -3,7 +3,7 @@
 Two explicit schemes, both with a zero-order hold on the input over the step:
 
 * ``"rk4"`` — classical 4th-order Runge-Kutta (the default);
-* ``"bs3"`` — Bogacki-Shampine 3rd order, MATLAB/Simulink's fixed-step ``ode3``
+* ``"bs3"`` — Bogacki-Shampine 3rd order, MATLAB/Simulink's fixed-step ode3
   used by the thesis:
   k1 = f(x), k2 = f(x + h k1/2), k3 = f(x + 3h k2/4),
   x+ = x + h (2 k1 + 3 k2 + 4 k3)/9.

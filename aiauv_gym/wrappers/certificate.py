@@ -6,27 +6,35 @@ model, integrated exactly as the env integrates it (same scheme, same substeps, 
 zero-order hold), keeps every barrier ``h_k >= margin_k`` at every substep of
 
 1. one control period with ``u``, then
-2. the *brake* backup policy, one control period at a time, until the vehicle is at
-   rest: every entry of the generalised velocity at most ``rest_speed`` and every
-   barrier above its terminal margin.
+2. the *brake* backup policy, one control period at a time, until, after a period,
+   the brake is inside the input and rate box (unclipped) and every barrier gap
+   ``h_k - margin_k`` exceeds its *tail bound* ``tail_factor * q_k * sqrt(2 E) / K``
+   (``E`` the kinetic energy, :math:`q_k` a bound of ``|h_dot_k| / ||zeta||_M``): from
+   there the unclipped brake cannot carry a barrier below its margin before the
+   vehicle is at rest (``docs/safety.md``).
 
-The brake is the passive damping injection
+The brake is the least-norm input that produces the damping force ``-K M zeta``,
 
 .. math::
 
     u_b = \operatorname{clip}_{[u_{prev} - \Delta u,\, u_{prev} + \Delta u] \cap
-          [-u_{max}, u_{max}]}\left(-K\, B(\theta)^\top \zeta\right),
+          [-u_{max}, u_{max}]}\left(B^\top (B B^\top)^{-1} (-K M \zeta)\right),
 
-whose power on the vehicle is ``zeta^T B u_b = -(B^T zeta)^T K (B^T zeta) <= 0`` when
-it is not clipped: every thruster pushes against its own line of motion, every joint
-motor against its rate. It respects the env's input and rate box by construction.
-The barriers are the env's own: ``||p_e - c|| - (r + margin)`` per obstacle,
+so that, unclipped, ``B u_b = -K M zeta`` and the kinetic energy decays like
+``exp(-2 K t)`` (its power is ``zeta^T B u_b = -2 K E``). It respects the env's input
+and rate box by construction (:func:`aiauv_gym.control.input_box.box_interval`).
+The barriers are the env's own safe set (:class:`~aiauv_gym.control.safe_set.SafeSet`,
+canonical order): ``||p_e - c|| - (r + margin)`` per obstacle,
 ``det(B B^T) - sigma_min``, ``theta_i - theta_min`` and ``theta_max - theta_i``.
 
 The rollout, the barrier values and the brake are one compiled kernel
 (:func:`rollout`), which calls the model's own RK4/BS3 substep
 (:func:`aiauv_gym.model.integrators.rk4_step`): its prediction of the env's next
-state is bit for bit the env's (``tests/test_safety_filter.py``).
+state is bit for bit the env's (``tests/test_safety_filter.py``). The kernels take
+three plain tuples: the plant (:meth:`PlantSpec.kernel_args
+<aiauv_gym.control.plant.PlantSpec.kernel_args>`), the safe set
+(:meth:`SafeSet.kernel_args <aiauv_gym.control.safe_set.SafeSet.kernel_args>`) and
+the backup (:class:`BackupArgs`).
 
 This is the certificate of the backup-CBF / gatekeeper family (Gurriet et al. 2020;
 Chen, Jankovic and Ames 2021; Agrawal and Panagou 2023) specialised to a brake
@@ -326,7 +334,7 @@ def _tail_holds_ws(
 ) -> bool:
     """Whether every barrier gap ``h_i - margin_i`` exceeds ``scale * q_i`` at x.
 
-    ``q_i = sqrt(a_i^T M^-1 a_i)`` bounds ``|h_dot_i| / ||zeta||_M`` at x (``a_i`` =
+    ``q_i = sqrt(a_i^T M^-1 a_i)`` bounds ``|h_dot_i| / ||zeta||_M`` at x (:math:`a_i` =
     dh_i/dzeta); obstacles use the whole end-effector position Jacobian (any direction
     to the centre): ``sqrt(tr(J_p M^-1 J_p^T))``. Every ``a^T M^-1 a`` is ``||L^-1 a||^2``
     with M's Cholesky factor from ``ws``. Cheapest checks first: joints, obstacles,

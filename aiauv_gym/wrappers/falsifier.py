@@ -1,7 +1,7 @@
 """A falsifier for the safety filter: adversaries that search for a barrier violation.
 
 Each adversary maps the (filtered) env to an action; :func:`attack` runs it for a few
-seeded episodes and returns the lowest value of every barrier kind, the rung counts
+seeded episodes and returns the lowest value of every barrier kind, the candidate counts
 of the filter and the number of violating steps (``h < -tol``). The adversaries:
 
 * ``uniform``, ``bang_bang``: random actions, uniform in the box or at its corners;
@@ -34,7 +34,10 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-KINDS = ("obstacle", "actuation_index", "joint_limits")
+from aiauv_gym.control.safe_set import MARGIN_KINDS
+
+KINDS = MARGIN_KINDS
+"""The barrier kinds (:data:`aiauv_gym.control.safe_set.MARGIN_KINDS`)."""
 ADVERSARIES = (
     "uniform",
     "bang_bang",
@@ -53,7 +56,7 @@ Policy = Callable[[gym.Env, np.random.Generator, int], np.ndarray]
 
 
 def barrier_kind(name: str) -> str:
-    """Kind of a barrier by its env name (``obstacle1``, ``actuation_index``, ``joint3_upper``)."""
+    """Kind of a barrier by its env name (``"obstacle1"``, ``"joint3_upper"``, ...)."""
     if name.startswith("obstacle"):
         return "obstacle"
     if name.startswith("actuation"):
@@ -221,8 +224,9 @@ def attack(
 
     Returns:
         ``{"adversary", "episodes", "steps", "min_barrier": {kind: h}, "violations",
-        "rung_counts", "uncertified"}``; ``violations`` counts steps with some
-        ``h < -tol`` (the env's own barriers, at the control samples).
+        "candidate_counts", "uncertified"}`` (``rung_counts``: deprecated alias);
+        ``violations`` counts steps with some ``h < -tol`` (the env's own barriers, at
+        the control samples).
     """
     from aiauv_gym.wrappers.certificate import BackupCertifier
 
@@ -231,7 +235,7 @@ def attack(
         base._disturb = _SubstepProbe(base._disturb)
     probe = base._disturb
     checker = BackupCertifier(base)
-    kinds = np.array([barrier_kind(n) for n in base.barrier_names])
+    kinds = np.array(base.safe_set.kinds)
     lowest = dict.fromkeys(KINDS, np.inf)
     rungs: dict[str, int] = {}
     total = violations = uncertified = 0
@@ -241,7 +245,7 @@ def attack(
         env.reset(seed=seed)
         if obstacle_near_start:
             env.reset(seed=seed, options={"obstacles": _near_start_obstacle(env, rng)})
-        checker.set_obstacles(base.obstacles, base.obstacle_margin)
+        checker.set_safe_set(base.safe_set)
         for k in range(steps):
             *_, term, trunc, info = env.step(policy(env, rng, k).astype(np.float32))
             total += 1
@@ -261,6 +265,7 @@ def attack(
         "steps": total,
         "min_barrier": lowest,
         "violations": violations,
-        "rung_counts": rungs,
+        "candidate_counts": rungs,
+        "rung_counts": rungs,  # deprecated name of candidate_counts (0.4), removed in 0.5
         "uncertified": uncertified,
     }

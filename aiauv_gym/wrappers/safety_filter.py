@@ -4,10 +4,12 @@ The filter sits between an agent and an AIAUV env. At every step it turns the
 agent's action into the input the env would apply, :math:`u_{rl}` (the env's own
 :meth:`~aiauv_gym.envs.base.AIAUVBaseEnv.scale_action`: scaled and clipped into the
 input and rate box), and applies the first of these candidates that the
-**backup certificate** (:mod:`aiauv_gym.wrappers.certificate`) accepts:
+**backup certificate** (:mod:`aiauv_gym.wrappers.certificate`) accepts (the
+*candidate ladder*; ``info["safety"]["candidate"]`` is the index, ``"source"`` the
+name; the task QP's own ladder is its *fallback*, ``info["task"]["fallback"]``):
 
 ====  ==============  ==============================================================
-rung  source          candidate
+cand  source          input
 ====  ==============  ==============================================================
 0     ``nominal``     :math:`u_{rl}` itself: a safe action passes unchanged
 1     ``projection``  the closest input to :math:`u_{rl}` that satisfies the barrier
@@ -32,12 +34,12 @@ held input is part of the certified state.
 
 **Guarantee** (``docs/safety.md``): if the env's model is the plant (no disturbance
 beyond the margins), the start state is certified (an env start at rest inside the
-safe set is), then by induction every step finds a certified candidate (rung 3 at
+safe set is), then by induction every step finds a certified candidate (candidate 3 at
 worst: the brake continues the plan certified one step earlier), so every barrier
 stays >= 0 at every control sample and model substep, for every action sequence.
 The tail after the rollout rests on the energy bound of ``docs/safety.md``.
 
-The CBF-QP of rung 1 is the package's hierarchy machinery: ``mode="single"`` puts
+The CBF-QP of candidate 1 is the package's hierarchy machinery: ``mode="single"`` puts
 every barrier row in one QP, ``"hierarchical"`` puts the obstacle rows at level 1 and
 the actuation-index and joint-limit rows at level 2. Its answer is only a candidate,
 so a QP failure costs permissiveness, never safety.
@@ -95,7 +97,7 @@ from aiauv_gym.wrappers.interface import check_filterable
 MODES = ("single", "hierarchical")
 BARRIER_MODELS = ("rate_aware", "ecbf")
 SOURCES = ("nominal", "projection", "blend", "brake", "recovery", "uncertified")
-"""What was applied, by rung (module docstring)."""
+"""What was applied, by candidate index (module docstring)."""
 DEFAULT_TIGHTENING = {"obstacle": 0.02, "actuation_index": 0.02, "joint_limits": 0.05}
 """Margins of the projection stage's barriers: [m], [-], [rad] (candidates only)."""
 __all__ = [
@@ -273,8 +275,8 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
         if self._prediction is not None:  # the env need not integrate this period again
             self.certifier.share_prediction(base.plant, *self._prediction)
         obs, reward, terminated, truncated, info = self.env.step(proposed)
-        if "safety" in info:  # the env's own layer (task mode's QP): kept beside ours
-            info["task_safety"] = info.pop("safety")
+        if "safety" in info:  # the task QP's entries, deprecated there (all in info["task"])
+            info["task_safety"] = info.pop("safety")  # deprecated (0.4), removed in 0.5
         applied = info.get("applied_input")
         if applied is None or not np.array_equal(applied, u_safe):
             raise RuntimeError(
@@ -316,8 +318,9 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
             u_rl: Nominal input [N, N m], inside the env's input and rate box. Shape (15,).
 
         Returns:
-            ``{"applied_input", "rung", "source", "certified", "certificate_steps",
-            "certificate_margin", "rollouts", "qp_status"}`` (module docstring).
+            ``{"applied_input", "candidate", "source", "certified", "certificate_steps",
+            "certificate_margin", "rollouts", "qp_status"}`` (module docstring;
+            ``rung``, the deprecated name of ``candidate``, too).
         """
         base = self.env.unwrapped
         # the state the env lets its feedback read: the true one, or with
@@ -393,7 +396,8 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
             self._prediction = (self._cert_state, np.array(u, dtype=np.float64), result.next_state)
         return {
             "applied_input": np.array(u, dtype=np.float64),
-            "rung": rung,
+            "candidate": rung,
+            "rung": rung,  # deprecated name of "candidate" (0.4), removed in 0.5
             "source": SOURCES[rung],
             "certified": bool(result.ok),
             "certificate_steps": result.steps,
@@ -410,7 +414,7 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
         levels = self._levels(self.filter_barriers(), ctx, u_prev)
         shapes = tuple(LevelShape.of(level) for level in levels)
         if self._qp is None or shapes != self._shapes:
-            # only a fully solved projection is used (rung 0), so no softened level-1
+            # only a fully solved projection is used (fallback 0), so no softened level-1
             # QP and no Clarabel re-solve of DAQP's infeasibility: a candidate less
             # at worst, never a safety matter
             self._qp = HierarchicalQP(
@@ -508,7 +512,7 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self._n_int += int(safety["intervened"])
         self._n_viol += int(info.get("cost", 0.0) > 0)
         self._n_uncert += int(not safety["certified"])
-        self._rungs[safety["rung"]] += 1
+        self._rungs[safety["candidate"]] += 1
         self._min_h = min(self._min_h, safety["min_barrier"])
         self._corr += safety["relative_correction"]
         self._rollouts += safety["rollouts"]
@@ -519,14 +523,18 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
         return state
 
     def episode_summary(self) -> dict[str, Any]:
-        """Steps, interventions, rung counts, minimum h and violations so far this episode."""
+        """Steps, interventions, candidate counts, minimum h and violations so far this episode.
+
+        ``rung_counts`` is the deprecated name of ``candidate_counts`` (removed in 0.5).
+        """
         n = max(self._n, 1)
         return {
             "steps": self._n,
             "interventions": self._n_int,
             "intervention_rate": self._n_int / n,
             "mean_relative_correction": self._corr / n,
-            "rung_counts": dict(zip(SOURCES, self._rungs, strict=True)),
+            "candidate_counts": dict(zip(SOURCES, self._rungs, strict=True)),
+            "rung_counts": dict(zip(SOURCES, self._rungs, strict=True)),  # deprecated (0.4)
             "uncertified_steps": self._n_uncert,
             "min_barrier": float(self._min_h),
             "violations": self._n_viol,

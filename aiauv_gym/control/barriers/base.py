@@ -11,7 +11,7 @@ row (5.28)-(5.32)
 i.e. ``a . u >= b`` with ``a = J_h M^-1 B`` and
 ``b = -(J_h a_0 + d) - k_0 h - k_1 h_dot``. ``K_alpha = (k_0, k_1)`` are the
 coefficients of the characteristic polynomial s^2 + k_1 s + k_0 of the barrier's
-closed loop: the default (3, 4) places its poles at -1 and -3 (VEHICLE.md).
+closed loop: the default (3, 4), the thesis's, places its poles at -1 and -3.
 A class may hold several scalar barriers (the joint limits hold 2n).
 
 ``tightening`` makes the rows enforce h >= tightening, while :meth:`values`
