@@ -23,7 +23,7 @@ with the same ``u_max`` and ``du_max`` passes unchanged.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any, NamedTuple
 
 import gymnasium as gym
@@ -36,6 +36,15 @@ from aiauv_gym.control.context import ControlContext, build_context
 from aiauv_gym.control.plant import PlantSpec
 from aiauv_gym.control.safe_set import InputBox, SafeSet
 from aiauv_gym.envs.actions import ACTION_MODES, make_action_interface
+from aiauv_gym.envs.config import (
+    BASE_GROUPS,
+    DomainConfig,
+    OceanConfig,
+    SafetyConfig,
+    TaskModeConfig,
+    groups_of,
+    resolve_keywords,
+)
 from aiauv_gym.envs.ocean import OceanConditions
 from aiauv_gym.errors import ConfigurationError, NonFiniteError
 from aiauv_gym.model import AIAUV
@@ -134,6 +143,15 @@ class AIAUVBaseEnv(gym.Env):
             :attr:`observation_structure` (``None``: all). The reward and the safety
             never depend on the observation; a smaller observation helps learning
             (``docs/results.md``).
+        safety: The keywords ``sigma_min`` ... ``cost_type`` as one
+            :class:`~aiauv_gym.envs.config.SafetyConfig` (or dict); the flat keywords
+            stay accepted (:mod:`aiauv_gym.envs.config`).
+        domain: ``max_joint_angle``, ``max_speed``, ``max_distance`` as a
+            :class:`~aiauv_gym.envs.config.DomainConfig`.
+        task_mode: ``task_position_step`` ... ``correction_penalty`` as a
+            :class:`~aiauv_gym.envs.config.TaskModeConfig`.
+        ocean: ``current`` ... ``feedback`` as an
+            :class:`~aiauv_gym.envs.config.OceanConfig`.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
@@ -164,7 +182,24 @@ class AIAUVBaseEnv(gym.Env):
         task_leash: tuple[float, float] = (0.1, 0.2),
         correction_penalty: float = 0.1,
         observation_blocks: Sequence[str] | None = None,
+        safety: SafetyConfig | Mapping[str, Any] | None = None,
+        domain: DomainConfig | Mapping[str, Any] | None = None,
+        task_mode: TaskModeConfig | Mapping[str, Any] | None = None,
+        ocean: OceanConfig | Mapping[str, Any] | None = None,
     ) -> None:
+        kw = resolve_keywords(AIAUVBaseEnv.__init__, locals(), BASE_GROUPS)
+        self._init_kwargs = kw
+        sigma_min, obstacle_margin = kw["sigma_min"], kw["obstacle_margin"]
+        reset_margin, terminate_on_violation = kw["reset_margin"], kw["terminate_on_violation"]
+        cost_type = kw["cost_type"]
+        max_joint_angle, max_speed = kw["max_joint_angle"], kw["max_speed"]
+        max_distance = kw["max_distance"]
+        task_position_step, task_attitude_step = kw["task_position_step"], kw["task_attitude_step"]
+        task_barriers, task_leash = kw["task_barriers"], kw["task_leash"]
+        correction_penalty = kw["correction_penalty"]
+        current, plant_params = kw["current"], kw["plant_params"]
+        observation_noise, randomization = kw["observation_noise"], kw["randomization"]
+        feedback = kw["feedback"]
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ConfigurationError(
                 f"render_mode must be one of {self.metadata['render_modes']} or None, "
@@ -246,6 +281,11 @@ class AIAUVBaseEnv(gym.Env):
         self._renderer = None
         self._est_ctx: ControlContext | None = None
         self._set_episode(self._default_episode())
+
+    @property
+    def config(self) -> dict[str, Any]:
+        """The env's keyword groups with their effective values (:mod:`~aiauv_gym.envs.config`)."""
+        return groups_of(self._init_kwargs, BASE_GROUPS)
 
     # ------------------------------------------------------------- layout
     def _observation_structure(self) -> dict[str, int]:

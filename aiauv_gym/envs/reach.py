@@ -2,11 +2,21 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
 from aiauv_gym.envs.base import AIAUVBaseEnv, EpisodeSpec, TargetPose, _check_weight
+from aiauv_gym.envs.config import (
+    REACH_GROUPS,
+    ReachEpisodeConfig,
+    ReachRewardConfig,
+    groups_of,
+    resolve_keywords,
+)
 from aiauv_gym.errors import ConfigurationError
 
 
@@ -187,6 +197,11 @@ class AIAUVReachEnv(AIAUVBaseEnv):
         target_rotation: Largest target rotation from the start attitude [rad].
         obstacle_radius: Range of the obstacle radius [m].
         joint_noise: Half-width of the start joint-angle noise [rad].
+        reward: ``w_position`` ... ``attitude_tolerance`` as one
+            :class:`~aiauv_gym.envs.config.ReachRewardConfig` (or dict); the flat
+            keywords stay accepted.
+        episode: ``target_distance`` ... ``joint_noise`` as a
+            :class:`~aiauv_gym.envs.config.ReachEpisodeConfig`.
         **kwargs: Passed to :class:`AIAUVBaseEnv`.
 
     ## Version History
@@ -219,8 +234,33 @@ class AIAUVReachEnv(AIAUVBaseEnv):
         target_rotation: float = 0.3,
         obstacle_radius: tuple[float, float] = (0.08, 0.15),
         joint_noise: float = 0.15,
+        reward: ReachRewardConfig | Mapping[str, Any] | None = None,
+        episode: ReachEpisodeConfig | Mapping[str, Any] | None = None,
         **kwargs,
     ) -> None:
+        kw = resolve_keywords(AIAUVReachEnv.__init__, locals(), REACH_GROUPS)
+        self._reach_kwargs = kw
+        (
+            w_position,
+            position_scale,
+            w_precision,
+            precision_scale,
+            w_attitude,
+            attitude_scale,
+            w_progress,
+            progress_scale,
+            progress_gamma,
+            attitude_weight,
+            w_effort,
+            w_rate,
+            w_success,
+            success_tolerance,
+            attitude_tolerance,
+            target_distance,
+            target_rotation,
+            obstacle_radius,
+            joint_noise,
+        ) = (kw[f.name] for cls in REACH_GROUPS.values() for f in dataclasses.fields(cls))
         self.w_position = _check_weight(w_position, "w_position")
         self.position_scale = _check_scale(position_scale, "position_scale")
         self.w_precision = _check_weight(w_precision, "w_precision")
@@ -243,6 +283,11 @@ class AIAUVReachEnv(AIAUVBaseEnv):
         self.obstacle_radius = (float(obstacle_radius[0]), float(obstacle_radius[1]))
         self.joint_noise = float(joint_noise)
         super().__init__(**kwargs)
+
+    @property
+    def config(self) -> dict[str, Any]:
+        """The env's keyword groups, the reach task's ``reward`` and ``episode`` included."""
+        return {**super().config, **groups_of(self._reach_kwargs, REACH_GROUPS)}
 
     def _sample_episode(self) -> EpisodeSpec:
         rng = self.np_random
