@@ -26,7 +26,7 @@ input the env applies, inside the env's input and rate box
   ``task_barriers=True`` (default) its level 1 holds the env's obstacle,
   actuation-index and joint-limit barriers, so the QP is the safety filter; the
   same QP without barriers gives the nominal input, and
-  ``info["safety"]["correction_norm"] = ||u - u_nom||`` reports how far the
+  ``info["task"]["correction_norm"] = ||u - u_nom||`` reports how far the
   barriers made it depart from the command.
 * ``"task_rates"``: ``Box(-1, 1, (6,))``, the *rate* of a persistent end-effector
   set-point: ``a[:3]`` moves it by ``R_b (s_p a[:3])`` per step (:math:`s_p` 0.01 m, so at

@@ -55,9 +55,9 @@ class AIAUVReachEnv(AIAUVBaseEnv):
     * ``"task"`` (default): ``Box(-1, 1, (6,), float32)``, an end-effector set-point
       offset in the base frame, tracked by the thesis's hierarchical CLF-ECBF QP
       controller with the barriers in its first level (the QP is the safety filter;
-      ``task_barriers=False`` removes them). ``info["safety"]`` reports how far the
-      barriers moved the input from the barrier-free QP's, ``info["task"]`` the
-      set-points.
+      ``task_barriers=False`` removes them). ``info["task"]`` reports the set-points,
+      the QP's status and fallback, and how far the barriers moved the input from the
+      barrier-free QP's (``docs/api.md``).
 
       ====  ======================================================  =====  =====  =====
       Num   Action                                                  Min    Max    Unit
