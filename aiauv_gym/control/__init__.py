@@ -22,9 +22,13 @@ from aiauv_gym.control.hierarchy import (
     Level,
     Objective,
 )
+from aiauv_gym.control.input_box import InputBox
+from aiauv_gym.control.plant import PlantSpec
 from aiauv_gym.control.reference import PoseReference, ThirdOrderReference
+from aiauv_gym.control.safe_set import MARGIN_KINDS, SafeSet
 
 __all__ = [
+    "MARGIN_KINDS",
     "RECOMMENDED",
     "BarrierRow",
     "CLFECBFController",
@@ -33,9 +37,12 @@ __all__ = [
     "HardBarrierLevel",
     "HierarchicalQP",
     "HierarchyResult",
+    "InputBox",
     "Level",
     "Objective",
+    "PlantSpec",
     "PoseReference",
+    "SafeSet",
     "ThesisGains",
     "ThesisTasks",
     "ThirdOrderReference",
