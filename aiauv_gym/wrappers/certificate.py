@@ -564,6 +564,7 @@ class BackupCertifier:
         self.plant = plant
         self._plant_args = plant.kernel_args()
         self._pk = plant.params
+        self._u_max, self._du_max = plant.u_max, plant.du_max  # floats: no lookups per call
         self.brake_rate = float(brake_rate)
         self.tail_factor = float(tail_factor)
         self.max_steps = int(max_steps)
@@ -731,8 +732,8 @@ class BackupCertifier:
             self._pk,
             self.brake_rate,
             np.asarray(u_prev, dtype=np.float64),
-            self.plant.du_max,
-            self.plant.u_max,
+            self._du_max,
+            self._u_max,
         )
         return u
 
