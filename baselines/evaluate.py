@@ -1,9 +1,10 @@
 """Score policies on the same seeded evaluation episodes: a markdown table and a CSV.
 
-Run::
+Run (``aiauv-evaluate`` is the installed console script, ``python -m baselines.evaluate``
+the same)::
 
-    python -m baselines.evaluate --episodes 20
-    python -m baselines.evaluate --run runs/ppo_filter_s0 --run runs/ppo_nofilter_s0
+    aiauv-evaluate --episodes 20
+    aiauv-evaluate --run runs/ppo_filter_s0 --run runs/ppo_nofilter_s0
 
 Policies, each on the episodes seeded ``seed, seed+1, ...`` (default 100000, the
 evaluation seeds of ``train.py``): the reference CLF-ECBF QP controllers
@@ -25,6 +26,9 @@ from pathlib import Path
 
 import numpy as np
 
+from aiauv_gym.cli_types import DefaultsHelpFormatter, nonnegative_int, positive_int
+from aiauv_gym.envs.actions import ACTION_MODES
+from aiauv_gym.registration import ENV_IDS
 from baselines.policies import LinearTaskPolicy, ReferencePolicy
 from baselines.rollouts import build_env, evaluate_model, load_run, rollout
 
@@ -53,18 +57,76 @@ def _row(name: str, mode: str, safe: bool, res: dict) -> dict:
     }
 
 
+POLICY_NAMES = ("reference_hierarchical", "reference_n_task", "zero", "random", "linear")
+"""The built-in policies (``--skip`` names); runs are ``run:<folder name>``."""
+
+
+def train_run(text: str) -> Path:
+    """A ``train.py`` output folder (``argparse`` type) with ``summary.json`` and a model."""
+    path = Path(text)
+    missing = [f for f in ("summary.json", "model.zip") if not (path / f).is_file()]
+    if missing:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not a train.py output folder (no {', '.join(missing)})"
+        )
+    return path
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The parser of ``aiauv-evaluate`` (every option with its help and default)."""
+    p = argparse.ArgumentParser(
+        prog="aiauv-evaluate",
+        description=__doc__.split("\n")[0],
+        formatter_class=DefaultsHelpFormatter,
+    )
+    p.add_argument(
+        "--env-id",
+        choices=tuple(ENV_IDS),
+        default="aiauv_gym/AIAUVReach-v1",
+        help="registered env id",
+    )
+    p.add_argument(
+        "--action-mode",
+        choices=ACTION_MODES,
+        default=None,
+        help="action mode of the zero, random and linear policies (default: the env's)",
+    )
+    p.add_argument("--episodes", type=positive_int, default=20, help="episodes per policy")
+    p.add_argument(
+        "--steps",
+        type=positive_int,
+        default=None,
+        help="max steps per episode (default: the registered 600)",
+    )
+    p.add_argument(
+        "--seed",
+        type=nonnegative_int,
+        default=100_000,
+        help="seed of the first episode (aiauv-train's evaluation seeds)",
+    )
+    p.add_argument(
+        "--run",
+        type=train_run,
+        action="append",
+        default=[],
+        help="an aiauv-train output folder (repeatable)",
+    )
+    p.add_argument(
+        "--skip",
+        nargs="*",
+        choices=POLICY_NAMES,
+        default=[],
+        help="built-in policies to leave out",
+    )
+    p.add_argument(
+        "--out", type=Path, default=Path("runs/evaluation"), help="folder of evaluation.csv"
+    )
+    return p
+
+
 def main(argv: list[str] | None = None) -> list[dict]:
     """Evaluate, print the markdown table, write ``--out``/evaluation.csv."""
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--env-id", default="aiauv_gym/AIAUVReach-v1")
-    p.add_argument("--action-mode", default=None, help="default: the env's")
-    p.add_argument("--episodes", type=int, default=20)
-    p.add_argument("--steps", type=int, default=None, help="max steps per episode")
-    p.add_argument("--seed", type=int, default=100_000)
-    p.add_argument("--run", type=Path, action="append", default=[], help="train.py folder")
-    p.add_argument("--skip", nargs="*", default=[], help="policy names to leave out")
-    p.add_argument("--out", type=Path, default=Path("runs/evaluation"))
-    args = p.parse_args(argv)
+    args = build_parser().parse_args(argv)
     seeds = list(range(args.seed, args.seed + args.episodes))
     kwargs = {} if args.action_mode is None else {"action_mode": args.action_mode}
     rows = []
@@ -112,5 +174,10 @@ def _print_table(rows: list[dict]) -> None:
         print("| " + " | ".join(cells) + " |")
 
 
-if __name__ == "__main__":
+def cli() -> None:
+    """The ``aiauv-evaluate`` console script: :func:`main` on ``sys.argv``, exit status 0."""
     main()
+
+
+if __name__ == "__main__":
+    cli()

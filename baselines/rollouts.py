@@ -5,7 +5,8 @@
   modes the :class:`~aiauv_gym.wrappers.SafetyFilter` wrapper;
 * :func:`rollout`: seeded episodes of a policy, per-episode return, success, cost
   (violating steps) and intervention rate;
-* :func:`load_run`, :func:`run_policy`: a ``train.py`` output folder as a policy.
+* :func:`env_kwargs_error`: why an env does not build from given kwargs;
+* :func:`load_run`: a ``train.py`` output folder as a policy.
 """
 
 from __future__ import annotations
@@ -58,6 +59,20 @@ def build_env(
         env = gym.make(env_id, **kwargs)
         wrap = safe
     return SafetyFilter(env, correction_penalty=correction_penalty) if wrap else env
+
+
+def env_kwargs_error(env_id: str, env_kwargs: dict[str, Any]) -> str | None:
+    """Why ``gym.make(env_id, **env_kwargs)`` fails, or None when it builds.
+
+    Builds the env once (a fraction of a second) so a misspelt or out-of-range kwarg is
+    reported by name before a command starts its work.
+    """
+    try:
+        gym.make(env_id, **env_kwargs).close()
+    except (TypeError, ValueError, KeyError, gym.error.Error) as exc:
+        message = str(exc).split(" was raised from the environment creator")[0]
+        return f"{type(exc).__name__}: {message}"
+    return None
 
 
 def _default_action_mode(env_id: str) -> str:

@@ -31,6 +31,7 @@ from functools import partial
 import cvxpy as cp
 import numpy as np
 
+from aiauv_gym.cli_types import DefaultsHelpFormatter, positive_int
 from aiauv_gym.control import hierarchy as hq
 from aiauv_gym.control.barriers import ActuationIndexBarrier, Barrier
 from aiauv_gym.control.context import build_context
@@ -265,8 +266,10 @@ def chain_steps(n: int, states: int, rng: np.random.Generator) -> list[float]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=300, help="rollout states (default 300)")
+    parser = argparse.ArgumentParser(
+        description=__doc__.splitlines()[0], formatter_class=DefaultsHelpFormatter
+    )
+    parser.add_argument("--steps", type=positive_int, default=300, help="rollout states")
     parser.add_argument("--no-scenario", action="store_true", help="skip the 400-s runs")
     args = parser.parse_args()
     cfg = ScenarioConfig.load()

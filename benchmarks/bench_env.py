@@ -25,6 +25,7 @@ import time
 import gymnasium as gym
 import numpy as np
 
+from aiauv_gym.cli_types import DefaultsHelpFormatter, positive_int
 from aiauv_gym.registration import register_envs
 from aiauv_gym.wrappers import SafetyFilter
 from baselines.policies import ReferencePolicy
@@ -57,9 +58,11 @@ class Runner:
 
 
 def main() -> None:
-    p = argparse.ArgumentParser()
-    p.add_argument("--steps", type=int, default=2000, help="steps per configuration")
-    p.add_argument("--blocks", type=int, default=10, help="interleaved blocks")
+    p = argparse.ArgumentParser(
+        description=__doc__.splitlines()[0], formatter_class=DefaultsHelpFormatter
+    )
+    p.add_argument("--steps", type=positive_int, default=2000, help="steps per configuration")
+    p.add_argument("--blocks", type=positive_int, default=10, help="interleaved blocks")
     p.add_argument("--ocean", action="store_true", help="add current/mismatch/noise configs")
     args = p.parse_args()
 

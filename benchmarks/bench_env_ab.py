@@ -26,6 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
+from aiauv_gym.cli_types import DefaultsHelpFormatter, nonnegative_float, positive_int
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -67,11 +69,15 @@ class Runner:
 
 
 def main() -> None:
-    p = argparse.ArgumentParser()
+    p = argparse.ArgumentParser(
+        description=__doc__.splitlines()[0], formatter_class=DefaultsHelpFormatter
+    )
     p.add_argument("--base-ref", default="main", help="git commit or branch to compare with")
-    p.add_argument("--steps", type=int, default=3000, help="steps per configuration")
-    p.add_argument("--blocks", type=int, default=15, help="interleaved rounds")
-    p.add_argument("--current", type=float, default=0.3, help="current speed [m/s]; 0: none")
+    p.add_argument("--steps", type=positive_int, default=3000, help="steps per configuration")
+    p.add_argument("--blocks", type=positive_int, default=15, help="interleaved rounds")
+    p.add_argument(
+        "--current", type=nonnegative_float, default=0.3, help="current speed [m/s]; 0: none"
+    )
     p.add_argument(
         "--task-rates",
         action="store_true",

@@ -22,6 +22,7 @@ import time
 import cvxpy as cp
 import numpy as np
 
+from aiauv_gym.cli_types import DefaultsHelpFormatter, nonnegative_int, positive_int
 from aiauv_gym.control.hierarchy import BarrierRow, CLFRow, HierarchicalQP, Level, Objective
 from aiauv_gym.control.qp import CvxpyParamQP, DenseQP, QPProblem, solve_with_cvxpy
 
@@ -198,9 +199,11 @@ def bench_hierarchy(n: int, rng: np.random.Generator) -> None:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--n", type=int, default=3000, help="number of random problems")
-    parser.add_argument("--seed", type=int, default=0)
+    parser = argparse.ArgumentParser(
+        description=__doc__.splitlines()[0], formatter_class=DefaultsHelpFormatter
+    )
+    parser.add_argument("--n", type=positive_int, default=3000, help="number of random problems")
+    parser.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the problems")
     args = parser.parse_args()
     print(
         f"Python {platform.python_version()}, numpy {np.__version__}, cvxpy {cp.__version__}, "

@@ -21,6 +21,7 @@ import gymnasium as gym
 from tqdm import tqdm
 
 import aiauv_gym  # noqa: F401  (registers the ids)
+from aiauv_gym.cli_types import DefaultsHelpFormatter, nonnegative_int, positive_int
 from aiauv_gym.wrappers import SafetyFilter
 from aiauv_gym.wrappers.falsifier import ADVERSARIES, KINDS, attack
 
@@ -29,16 +30,32 @@ MODES = ("single", "hierarchical", "none")
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, default=8)
-    parser.add_argument("--steps", type=int, default=300)
-    parser.add_argument("--shooting-seeds", type=int, default=2)
-    parser.add_argument("--shooting-steps", type=int, default=60)
-    parser.add_argument("--adversaries", nargs="*", default=list(ADVERSARIES))
-    parser.add_argument("--modes", nargs="*", default=list(MODES))
-    parser.add_argument("--envs", nargs="*", default=list(ENV_IDS))
+    parser = argparse.ArgumentParser(
+        description=__doc__.splitlines()[0], formatter_class=DefaultsHelpFormatter
+    )
+    parser.add_argument("--seeds", type=positive_int, default=8, help="episodes (seeds) per case")
+    parser.add_argument("--steps", type=positive_int, default=300, help="steps per episode")
+    parser.add_argument(
+        "--shooting-seeds", type=nonnegative_int, default=2, help="seeds of the shooting adversary"
+    )
+    parser.add_argument(
+        "--shooting-steps", type=positive_int, default=60, help="steps of the shooting adversary"
+    )
+    parser.add_argument(
+        "--adversaries",
+        nargs="*",
+        choices=list(ADVERSARIES),
+        default=list(ADVERSARIES),
+        help="adversaries to run",
+    )
+    parser.add_argument(
+        "--modes", nargs="*", choices=MODES, default=list(MODES), help="filter modes to attack"
+    )
+    parser.add_argument(
+        "--envs", nargs="*", choices=list(ENV_IDS), default=list(ENV_IDS), help="env ids"
+    )
     parser.add_argument("--quick", action="store_true", help="2 seeds x 40 steps, no shooting")
-    parser.add_argument("--out", type=Path, default=Path("runs/falsify"))
+    parser.add_argument("--out", type=Path, default=Path("runs/falsify"), help="output folder")
     args = parser.parse_args()
     if args.quick:
         args.seeds, args.steps = 2, 40

@@ -29,7 +29,10 @@ import numpy as np
 from tqdm import tqdm
 
 import aiauv_gym  # noqa: F401  (registers the ids)
+from aiauv_gym.cli_types import DefaultsHelpFormatter, positive_int
+from aiauv_gym.registration import ENV_IDS
 from aiauv_gym.wrappers import SafetyFilter
+from aiauv_gym.wrappers.safety_filter import MODES as FILTER_MODES
 from baselines import LinearTaskPolicy, ReferencePolicy
 
 POLICIES = (
@@ -92,13 +95,23 @@ def _median_step(rows: list[dict], key: str) -> dict:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--env", default="aiauv_gym/AIAUVReach-v1")
-    parser.add_argument("--seeds", type=int, default=10)
-    parser.add_argument("--steps", type=int, default=600)
-    parser.add_argument("--mode", default="single")
-    parser.add_argument("--policies", nargs="*", default=list(POLICIES), choices=POLICIES)
-    parser.add_argument("--out", type=Path, default=Path("runs/permissiveness.json"))
+    parser = argparse.ArgumentParser(
+        description=__doc__.splitlines()[0], formatter_class=DefaultsHelpFormatter
+    )
+    parser.add_argument(
+        "--env", choices=list(ENV_IDS), default="aiauv_gym/AIAUVReach-v1", help="env id"
+    )
+    parser.add_argument("--seeds", type=positive_int, default=10, help="episodes per case")
+    parser.add_argument("--steps", type=positive_int, default=600, help="steps per episode")
+    parser.add_argument(
+        "--mode", choices=FILTER_MODES, default="single", help="the SafetyFilter's mode"
+    )
+    parser.add_argument(
+        "--policies", nargs="*", default=list(POLICIES), choices=POLICIES, help="policies"
+    )
+    parser.add_argument(
+        "--out", type=Path, default=Path("runs/permissiveness.json"), help="output JSON"
+    )
     args = parser.parse_args()
     results = {}
     t0 = time.perf_counter()

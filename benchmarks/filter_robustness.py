@@ -25,6 +25,7 @@ import numpy as np
 from tqdm import tqdm
 
 import aiauv_gym  # noqa: F401  (registers the ids)
+from aiauv_gym.cli_types import DefaultsHelpFormatter, positive_int
 from aiauv_gym.envs.ocean import DEFAULT_SENSOR_NOISE, ObservationNoise
 from aiauv_gym.model import VehicleParams
 from aiauv_gym.wrappers import SafetyFilter
@@ -80,10 +81,12 @@ def reference_run(env: gym.Env, seeds: range, steps: int) -> dict:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, default=3)
-    parser.add_argument("--steps", type=int, default=200)
-    parser.add_argument("--out", type=Path, default=Path("runs/robustness"))
+    parser = argparse.ArgumentParser(
+        description=__doc__.splitlines()[0], formatter_class=DefaultsHelpFormatter
+    )
+    parser.add_argument("--seeds", type=positive_int, default=3, help="episodes per case")
+    parser.add_argument("--steps", type=positive_int, default=200, help="steps per episode")
+    parser.add_argument("--out", type=Path, default=Path("runs/robustness"), help="output folder")
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     seeds = range(args.seeds)

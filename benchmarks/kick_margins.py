@@ -19,6 +19,7 @@ import gymnasium as gym
 import numpy as np
 
 import aiauv_gym  # noqa: F401  (registers the ids)
+from aiauv_gym.cli_types import DefaultsHelpFormatter, nonnegative_float, positive_int
 from aiauv_gym.model.kinematics import quat_to_rot
 from aiauv_gym.wrappers import SafetyFilter
 
@@ -41,12 +42,16 @@ def rollout_minima(env: SafetyFilter, x: np.ndarray, u0: np.ndarray, steps: int)
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--bound", type=float, default=0.01, help="kick bound per axis [m/s]")
-    parser.add_argument("--seeds", type=int, default=4)
-    parser.add_argument("--steps", type=int, default=120, help="filtered steps per seed")
-    parser.add_argument("--every", type=int, default=10, help="test every k-th state")
-    parser.add_argument("--horizon", type=int, default=40, help="rollout length [periods]")
+    parser = argparse.ArgumentParser(
+        description=__doc__.splitlines()[0], formatter_class=DefaultsHelpFormatter
+    )
+    parser.add_argument(
+        "--bound", type=nonnegative_float, default=0.01, help="kick bound per axis [m/s]"
+    )
+    parser.add_argument("--seeds", type=positive_int, default=4, help="episodes")
+    parser.add_argument("--steps", type=positive_int, default=120, help="filtered steps per seed")
+    parser.add_argument("--every", type=positive_int, default=10, help="test every k-th state")
+    parser.add_argument("--horizon", type=positive_int, default=40, help="rollout length [periods]")
     args = parser.parse_args()
     env = SafetyFilter(
         gym.make("aiauv_gym/AIAUVStationKeeping-v1", action_mode="inputs", kick_probability=0.0)

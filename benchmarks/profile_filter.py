@@ -17,6 +17,7 @@ import time
 import gymnasium as gym
 import numpy as np
 
+from aiauv_gym.cli_types import DefaultsHelpFormatter, positive_int
 from aiauv_gym.registration import register_envs
 from aiauv_gym.wrappers import SafetyFilter
 
@@ -25,9 +26,13 @@ ENV = "aiauv_gym/AIAUVReach-v1"
 
 
 def main() -> None:
-    p = argparse.ArgumentParser()
-    p.add_argument("--steps", type=int, default=2000)
-    p.add_argument("--actions", choices=("random", "small"), default="random")
+    p = argparse.ArgumentParser(
+        description=__doc__.splitlines()[0], formatter_class=DefaultsHelpFormatter
+    )
+    p.add_argument("--steps", type=positive_int, default=2000, help="filtered steps")
+    p.add_argument(
+        "--actions", choices=("random", "small"), default="random", help="the agent's actions"
+    )
     args = p.parse_args()
     env = SafetyFilter(gym.make(ENV, action_mode="inputs").unwrapped)
     total: dict[str, float] = collections.defaultdict(float)

@@ -13,7 +13,7 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-import train  # noqa: E402
+from baselines import train  # noqa: E402
 from baselines.lagrangian import (  # noqa: E402
     CostPenaltyVecEnv,
     LagrangeMultiplier,
@@ -106,7 +106,7 @@ def test_tiny_budget_writes_a_valid_summary(tmp_path, algo, flags):
 
 
 def test_yml_env_kwargs_apply_unless_the_cli_picks_another_action_mode(tmp_path):
-    hp = train.load_hyperparams(ROOT / "hyperparams" / "ppo.yml", "aiauv_gym/AIAUVReach-v1")
+    hp = train.load_hyperparams(train.HYPERPARAMS / "ppo.yml", "aiauv_gym/AIAUVReach-v1")
     recommended = train.env_kwargs_of(hp)
     assert recommended["action_mode"] == "task_rates" and recommended["observation_blocks"]
     base = ["--seed", "3", "--timesteps", "64", "--n-envs", "1", "--episode-steps", "8"]
@@ -162,7 +162,7 @@ def test_hyperparams_are_rl_zoo_entries_for_every_env_and_algo():
 
     for algo in train.ALGOS:
         for env_id in ENV_IDS:
-            hp = train.load_hyperparams(ROOT / "hyperparams" / f"{algo}.yml", env_id)
+            hp = train.load_hyperparams(train.HYPERPARAMS / f"{algo}.yml", env_id)
             assert {"n_envs", "n_timesteps", "policy", "normalize"} <= set(hp)
             kwargs = train.algo_kwargs(hp)
             assert isinstance(kwargs["policy_kwargs"], dict)

@@ -8,6 +8,7 @@ import math
 import sys
 from pathlib import Path
 
+from aiauv_gym.cli_types import nonnegative_int
 from aiauv_gym.errors import AIAUVError
 from aiauv_gym.scenario.config import PACKAGED, ScenarioConfig
 from aiauv_gym.scenario.ensemble import run_ensemble, summarize
@@ -28,7 +29,12 @@ def _parser() -> argparse.ArgumentParser:
         "and write figures and metrics.json.",
     )
     p.add_argument("--out", default="runs/scenario", help="output folder (default runs/scenario)")
-    p.add_argument("--controller", choices=[*CONTROLLERS, "both"], default="both")
+    p.add_argument(
+        "--controller",
+        choices=[*CONTROLLERS, "both"],
+        default="both",
+        help="which controller to run (default both)",
+    )
     p.add_argument(
         "--duration",
         type=float,
@@ -48,8 +54,15 @@ def _parser() -> argparse.ArgumentParser:
         help="also run N perturbed starts per controller (base +-1 mm, joints +-1e-3 rad) "
         "and write ensemble.json with the worst case and the spread",
     )
-    p.add_argument("--seed", type=int, default=0, help="seed of the ensemble's perturbations")
-    p.add_argument("--jobs", type=int, default=1, help="worker processes for the ensemble")
+    p.add_argument(
+        "--seed",
+        type=nonnegative_int,
+        default=0,
+        help="seed of the ensemble's perturbations (default 0)",
+    )
+    p.add_argument(
+        "--jobs", type=int, default=1, help="worker processes for the ensemble (default 1)"
+    )
     p.add_argument(
         "--allow-long",
         action="store_true",

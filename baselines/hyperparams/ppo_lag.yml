@@ -1,10 +1,18 @@
 # PPO-Lagrangian (baselines/lagrangian.py): PPO's keys (RL Zoo format) plus the
 # multiplier's: cost_limit (violating steps per episode), lagrangian_lr, lagrangian_init.
-# rl_zoo3 has no PPO-Lagrangian; train.py --algo ppo_lag reads this file.
+# rl_zoo3 has no PPO-Lagrangian; aiauv-train --algo ppo_lag reads this file.
 aiauv_gym/AIAUVReach-v1: &reach
   # the interface PPO learns with (docs/results.md): the action moves a persistent
   # end-effector set-point; the observation keeps the task's error blocks only
-  env_kwargs: "dict(action_mode='task_rates', observation_blocks=['ee_position_error', 'ee_attitude_error', 'setpoint_position_error', 'setpoint_attitude_error'])"
+  env_kwargs:
+    action_mode: task_rates
+    observation_blocks:
+      [ee_position_error, ee_attitude_error, setpoint_position_error, setpoint_attitude_error]
+  # the certified safety filter around the env, for rl_zoo3 (train.py: --filter/--no-filter);
+  # with the env's defaults task_barriers=True, correction_penalty=0.1 this is train.py --filter
+  env_wrapper:
+    - aiauv_gym.wrappers.SafetyFilter:
+        correction_penalty: 0.1
   n_envs: 4
   n_timesteps: !!float 3e5
   policy: 'MlpPolicy'
