@@ -165,3 +165,54 @@ def test_reference_policy_on_a_subprocess_vec_env_matches_the_in_process_one():
             start = np.array([False, False])
     finally:
         sub.close()
+
+
+class _CostEveryOtherStep(gym.Env):
+    """Cost 1 on even steps, never terminates (the time limit ends episodes)."""
+
+    observation_space = spaces.Box(-1, 1, (1,), np.float32)
+    action_space = spaces.Box(-1, 1, (1,), np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.k = 0
+        return np.zeros(1, np.float32), {}
+
+    def step(self, action):
+        self.k += 1
+        return np.zeros(1, np.float32), 0.0, False, False, {"cost": float(self.k % 2 == 0)}
+
+
+def _episode(env):
+    env.reset(seed=0)
+    costs = []
+    while True:
+        *_, term, trunc, info = env.step(env.action_space.sample())
+        costs.append(info["cost"])
+        if term or trunc:
+            return sum(costs), len(costs), info
+
+
+def test_episode_cost_under_a_shorter_limit_given_to_make_or_to_an_outer_time_limit():
+    from aiauv_gym.registration import EPISODE_COST
+
+    toy = "aiauv_gym_test/CostEveryOtherStep-v0"
+    if toy not in gym.registry:
+        gym.register(
+            toy, _CostEveryOtherStep, max_episode_steps=20, additional_wrappers=(EPISODE_COST,)
+        )
+    # the registered limit, and a shorter one through make: episode_cost on the last step
+    for steps, kwargs in ((20, {}), (7, {"max_episode_steps": 7})):
+        total, n, info = _episode(gym.make(toy, **kwargs))
+        assert n == steps and info["episode_cost"] == total == steps // 2
+    # a user's own TimeLimit outside: the wrapper cannot see that truncation, but the
+    # last step's cumulative_cost is the episode's sum; EpisodeCost outermost adds it
+    total, n, info = _episode(gym.wrappers.TimeLimit(gym.make(toy), 7))
+    assert n == 7 and "episode_cost" not in info and info["cumulative_cost"] == total == 3
+    total, n, info = _episode(EpisodeCost(gym.wrappers.TimeLimit(gym.make(toy), 7)))
+    assert n == 7 and info["episode_cost"] == total == 3
+    # the AIAUV ids are registered the same way: EpisodeCost outside the time limit
+    env = make_env(REACH, max_episode_steps=3)
+    assert isinstance(env, EpisodeCost) and isinstance(env.env, gym.wrappers.TimeLimit)
+    total, n, info = _episode(env)
+    assert n == 3 and info["episode_cost"] == total

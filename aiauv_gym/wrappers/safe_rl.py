@@ -32,6 +32,13 @@ class EpisodeCost(gym.Wrapper, gym.utils.RecordConstructorArgs):
     Adds ``info["cumulative_cost"]`` (the sum so far, this step included) to every
     step and ``info["episode_cost"]`` to the step with ``terminated or truncated``.
 
+    Every registered id has it just outside its time limit, so a shorter limit given
+    as ``gym.make(env_id, max_episode_steps=N)`` keeps ``episode_cost`` on the last
+    step. A wrapper outside it that ends episodes itself (your own
+    ``gymnasium.wrappers.TimeLimit(env, N)``) truncates where this wrapper cannot see
+    it: that last step has no ``episode_cost``, but ``cumulative_cost`` is the
+    episode's sum; or wrap ``EpisodeCost`` once more, outermost.
+
     Args:
         env: An env whose step info has ``"cost"`` (missing means 0).
     """
