@@ -106,6 +106,7 @@ BENCHMARK_BAD_ARGS = {
     "filter_robustness.py": ["--seeds", "0"],
     "kick_margins.py": ["--horizon", "0"],
     "profile_filter.py": ["--steps", "-1"],
+    "bench_render.py": ["--frames", "0"],
 }
 
 
