@@ -36,5 +36,5 @@ $PY -m baselines.evaluate --episodes 20 --action-mode task_rates --skip referenc
   "${runs[@]}" --out "$RUNS/deployment" > "$RUNS/deployment.md"
 $PY scripts/plot_training.py "$RUNS"/ppo_filter_s* "$RUNS"/ppo_nofilter_s* "$RUNS"/ppo_lag_nofilter_s* \
   --out docs/figures/training_curves.png > "$RUNS/training.md"
-$PY scripts/safety_tables.py --doc docs/results.md README.md \
+$PY scripts/safety_tables.py --doc docs/results.md \
   --markdown training="$RUNS/training.md" --markdown deployment="$RUNS/deployment.md"

@@ -9,7 +9,7 @@ r"""Write the measured tables of ``docs/safety.md`` from fresh benchmark runs.
 Each table replaces the block between ``<!-- NAME:begin -->`` and ``<!-- NAME:end -->``
 in the document, so no number there is copied by hand. ``--markdown NAME=FILE`` inserts
 any script's printed markdown the same way (``docs/results.md`` uses it:
-``--doc docs/results.md README.md --markdown training=runs/training.md ...``).
+``--doc docs/results.md --markdown training=runs/training.md ...``).
 """
 
 from __future__ import annotations
@@ -167,7 +167,7 @@ def main() -> None:
         help="insert a markdown file (a script's printed table) into block NAME",
     )
     parser.add_argument(
-        "--doc", type=Path, nargs="+", default=[Path("docs/safety.md"), Path("README.md")]
+        "--doc", type=Path, nargs="+", default=[Path("docs/safety.md")]
     )
     args = parser.parse_args()
     blocks = {}
