@@ -166,9 +166,7 @@ def main() -> None:
         metavar="NAME=FILE",
         help="insert a markdown file (a script's printed table) into block NAME",
     )
-    parser.add_argument(
-        "--doc", type=Path, nargs="+", default=[Path("docs/safety.md")]
-    )
+    parser.add_argument("--doc", type=Path, nargs="+", default=[Path("docs/safety.md")])
     args = parser.parse_args()
     blocks = {}
     if args.falsify:
