@@ -288,7 +288,7 @@ def build_parser() -> argparse.ArgumentParser:
         dest="filter",
         action="store_true",
         default=True,
-        help="train under the safety filter",
+        help="train under the safety filter (the default)",
     )
     p.add_argument(
         "--no-filter",
@@ -357,7 +357,7 @@ def build_parser() -> argparse.ArgumentParser:
         dest="stack_filter",
         action="store_true",
         default=True,
-        help="task mode with --filter: the certified SafetyFilter around the QP",
+        help="task mode with --filter: the certified SafetyFilter around the QP (the default)",
     )
     p.add_argument(
         "--no-stack-filter",
