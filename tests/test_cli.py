@@ -129,3 +129,13 @@ def test_benchmark_clis_refuse_bad_options(script, argv):
     assert proc.returncode == 2, proc.stderr[-2000:]
     assert "error:" in proc.stderr and "Traceback" not in proc.stderr
     assert argv[0] in proc.stderr
+
+
+def test_aiauv_train_without_the_train_extra_names_it(monkeypatch, capsys):
+    from baselines import _entry
+
+    monkeypatch.setitem(sys.modules, "baselines.train", None)  # import fails as if missing
+    monkeypatch.setattr(_entry, "TRAIN_DEPENDENCIES", ("baselines.train",))
+    with pytest.raises(SystemExit) as exc:
+        _entry.train()
+    assert "aiauv_gym[train]" in str(exc.value.code)
