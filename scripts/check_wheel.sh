@@ -5,7 +5,8 @@
 #
 #   bash scripts/check_wheel.sh [WORKDIR]     # default: a new folder under /tmp
 #
-# About 5-10 minutes on two cores: the install, then numba compiles the kernels cold.
+# Minutes: the install, then numba compiles the kernels cold (17 min measured on the
+# 2-core machine under a load average of 10, 2026-12-17; most of it the compile).
 set -euo pipefail
 ROOT="$(cd "$(dirname "$0")/.." && pwd)"
 WORK="${1:-$(mktemp -d /tmp/aiauv_wheel.XXXXXX)}"

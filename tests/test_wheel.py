@@ -1,4 +1,4 @@
-"""The package as users install it: a built wheel in a fresh venv (slow: 5-10 minutes)."""
+"""The package as users install it: a built wheel in a fresh venv (slow: 10-20 minutes)."""
 
 import shutil
 import subprocess
