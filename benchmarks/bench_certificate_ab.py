@@ -25,6 +25,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_env_ab import ROOT, export_base  # noqa: E402
 
+from aiauv_gym.cli_types import DefaultsHelpFormatter, positive_int
+
 
 def _time(f, reps: int) -> float:
     t = time.perf_counter()
@@ -34,9 +36,11 @@ def _time(f, reps: int) -> float:
 
 
 def main() -> None:
-    p = argparse.ArgumentParser()
+    p = argparse.ArgumentParser(
+        description=__doc__.splitlines()[0], formatter_class=DefaultsHelpFormatter
+    )
     p.add_argument("--base-ref", default="main", help="git commit or branch to compare with")
-    p.add_argument("--rounds", type=int, default=12, help="interleaved rounds")
+    p.add_argument("--rounds", type=positive_int, default=12, help="interleaved rounds")
     args = p.parse_args()
     commit = subprocess.run(
         ["git", "-C", str(ROOT), "rev-parse", args.base_ref],

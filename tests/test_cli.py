@@ -107,6 +107,7 @@ BENCHMARK_BAD_ARGS = {
     "kick_margins.py": ["--horizon", "0"],
     "profile_filter.py": ["--steps", "-1"],
     "bench_render.py": ["--frames", "0"],
+    "bench_certificate_ab.py": ["--rounds", "0"],
 }
 
 

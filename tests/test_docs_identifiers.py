@@ -30,6 +30,9 @@ ROOT = Path(__file__).resolve().parents[1]
 CODE_DIRS = ("aiauv_gym", "benchmarks", "scripts", "baselines", "tests")
 PATH = re.compile(r"[\w.-]+(/[\w.-]+)+\.(py|md|yml|yaml|json|sh|toml|csv|txt|png|svg)")
 IDENT = re.compile(r"[A-Za-z_]\w*(\.[A-Za-z_]\w*)*")
+#: Paths that name outputs a command writes (``runs/`` is ignored by git) or a
+#: placeholder folder (``DIR/summary.json``), not files of the repository.
+OUTPUT = re.compile(r"(runs|[A-Z_]+)/.*")
 ROLE = re.compile(r":(?:func|class|meth|attr|mod|data|obj|exc):`~?([^`]+)`")
 NOT_INSTALLED = {"Gymnasium2SafetyGymnasium"}
 """Names of libraries that are not dependencies (Safety-Gymnasium), cited for comparison."""
@@ -135,7 +138,7 @@ def test_docstring_paths_and_references_resolve():
             if target.startswith("aiauv_gym.") and not _resolves(target):
                 bad.add((where, target))
         for tok in re.findall(r"``([^`]+)``", text):
-            if PATH.fullmatch(tok) and not (ROOT / tok).exists():
+            if PATH.fullmatch(tok) and not OUTPUT.fullmatch(tok) and not (ROOT / tok).exists():
                 bad.add((where, tok))
             if tok.startswith("aiauv_gym.") and IDENT.fullmatch(tok) and not _resolves(tok):
                 bad.add((where, tok))
@@ -146,7 +149,7 @@ def test_docs_paths_and_dotted_names_exist():
     bad = set()
     for md in sorted((ROOT / "docs").glob("*.md")):
         for tok in re.findall(r"`([^`\n]+)`", md.read_text()):
-            if PATH.fullmatch(tok) and not (ROOT / tok).exists():
+            if PATH.fullmatch(tok) and not OUTPUT.fullmatch(tok) and not (ROOT / tok).exists():
                 bad.add((md.name, tok))
             if tok.startswith("aiauv_gym.") and IDENT.fullmatch(tok) and not _resolves(tok):
                 bad.add((md.name, tok))
