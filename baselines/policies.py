@@ -9,6 +9,11 @@
   noise). It works on single envs and on VecEnvs (SB3's and Gymnasium's; through
   ``get_attr`` for subprocess ones), and
   ``stable_baselines3.common.evaluation.evaluate_policy`` scores it like an agent.
+  With ``disturbance="observer"`` it estimates the ocean current and a generalised
+  force residual online (:class:`~aiauv_gym.control.disturbance.DisturbanceObserver`,
+  from the states it reads and the inputs applied) and its QPs use them: the current
+  in the model's relative-velocity damping and added mass, the residual as a
+  feed-forward force (docs/ocean.md).
 * :class:`RandomPolicy` and :class:`ZeroPolicy`.
 """
 
@@ -20,14 +25,19 @@ from typing import Any
 import numpy as np
 
 from aiauv_gym.control.controller import (
+    ThesisGains,
     hierarchical_controller,
     n_task_controller,
     thesis_tasks,
 )
+from aiauv_gym.control.disturbance import DisturbanceObserver, disturbed_context
 from aiauv_gym.errors import ConfigurationError
 from aiauv_gym.model import AIAUV
 
 KINDS = ("hierarchical", "n_task")
+DISTURBANCE_MODES = ("none", "observer", "oracle")
+"""What the reference controller's model knows of the ocean: nothing (still water),
+the online estimate, or (for diagnosis only) the env's true current."""
 
 
 class ReferencePolicy:
@@ -40,15 +50,43 @@ class ReferencePolicy:
         kind: ``"hierarchical"`` (two levels, (5.81)-(5.82)) or ``"n_task"`` (5.80).
         hold_base: Regulate the base to where it was at the episode start (the
             lower-priority base-position task); otherwise the task follows the base.
+        disturbance: One of :data:`DISTURBANCE_MODES`: ``"none"`` (default; the
+            still-water nominal model), ``"observer"`` (a
+            :class:`~aiauv_gym.control.disturbance.DisturbanceObserver` per sub-env,
+            reset at every episode start, updated from the previous and the present
+            state and the applied input: its current goes into the QPs' model, its
+            residual in as a feed-forward force), or ``"oracle"`` (the env's true
+            current, read from the env: what a perfect estimate would give; for
+            measurements, not a real vehicle).
+        observer: Keyword arguments of the
+            :class:`~aiauv_gym.control.disturbance.DisturbanceObserver`.
+        gains: Task and barrier parameters (default
+            :class:`~aiauv_gym.control.controller.ThesisGains`).
     """
 
-    def __init__(self, env: Any, kind: str = "hierarchical", hold_base: bool = True):
+    def __init__(
+        self,
+        env: Any,
+        kind: str = "hierarchical",
+        hold_base: bool = True,
+        disturbance: str = "none",
+        observer: dict[str, Any] | None = None,
+        gains: ThesisGains | None = None,
+    ):
         if kind not in KINDS:
             raise ConfigurationError(f"kind must be one of {KINDS}, got {kind!r}")
+        if disturbance not in DISTURBANCE_MODES:
+            raise ConfigurationError(
+                f"disturbance must be one of {DISTURBANCE_MODES}, got {disturbance!r}"
+            )
         base = _unwrapped(env)
         self.env = env
         self.kind = kind
         self.hold_base = hold_base
+        self.disturbance = disturbance
+        self.observer_kwargs = dict(observer or {})
+        self.gains = gains
+        self.dt = float(base.dt)
         self.model = AIAUV(max_substep=base.model.max_substep)
         self.input_limit = float(base.input_limit)
         self.du_max = float(base.du_max)
@@ -59,22 +97,25 @@ class ReferencePolicy:
         self.last_steps: list[Any] = []
 
     # -------------------------------------------------------------- read
-    _ATTRS = ("feedback_state", "target", "obstacles", "last_input")
+    _ATTRS = ("feedback_state", "target", "obstacles", "last_input", "step_count")
 
     def _read(self, index: int) -> dict[str, Any]:
-        """State, target, obstacle and previous input of sub-env ``index`` of the env."""
+        """State, target, obstacle, previous input and step count of sub-env ``index``."""
         env = self.env
+        names = self._ATTRS + (("current_velocity",) if self.disturbance == "oracle" else ())
         if hasattr(env, "unwrapped") and hasattr(env.unwrapped, "observation_structure"):
-            values = [getattr(env.unwrapped, a) for a in self._ATTRS]
+            values = [getattr(env.unwrapped, a) for a in names]
         elif hasattr(env, "envs"):  # SB3 DummyVecEnv, Gymnasium SyncVectorEnv
             base = env.envs[index].unwrapped
-            values = [getattr(base, a) for a in self._ATTRS]
+            values = [getattr(base, a) for a in names]
         elif hasattr(env, "get_attr"):  # SB3 SubprocVecEnv, Gymnasium AsyncVectorEnv
-            values = [self._remote(a, index) for a in self._ATTRS]
+            values = [self._remote(a, index) for a in names]
         else:
             raise ConfigurationError(f"cannot read the vehicle state of {env!r}")
-        x, target, obstacles, u_prev = values
+        x, target, obstacles, u_prev, steps = values[:5]
         return {
+            "steps": int(steps),
+            "current": np.asarray(values[5], dtype=np.float64) if len(values) > 5 else None,
             "x": np.asarray(x, dtype=np.float64),
             "target_position": np.asarray(target[0], dtype=np.float64),
             "target_quaternion": np.asarray(target[1], dtype=np.float64),
@@ -89,7 +130,7 @@ class ReferencePolicy:
             return self.env.get_attr(name)[index]  # Gymnasium vector envs
 
     def _controller(self, obstacle: tuple[np.ndarray, float]):
-        tasks = thesis_tasks(self.model, obstacles=[obstacle])
+        tasks = thesis_tasks(self.model, obstacles=[obstacle], gains=self.gains)
         build = hierarchical_controller if self.kind == "hierarchical" else n_task_controller
         return tasks, build(self.model, tasks, du_max=self.du_max)
 
@@ -98,11 +139,35 @@ class ReferencePolicy:
             self._slots.append(None)
         slot = self._slots[i]
         centre, radius = data["obstacle"]
-        if start or slot is None or np.linalg.norm(slot["centre"] - centre) > 1e-3:
+        new_episode = start or data["steps"] == 0
+        if new_episode or slot is None or np.linalg.norm(slot["centre"] - centre) > 1e-3:
             tasks, ctrl = self._controller(data["obstacle"])
             slot = {"tasks": tasks, "ctrl": ctrl, "centre": centre, "base": data["x"][:3].copy()}
+            if self.disturbance == "observer":
+                slot["observer"] = DisturbanceObserver(self.model, self.dt, **self.observer_kwargs)
             self._slots[i] = slot
         return slot
+
+    def _context(self, slot: dict[str, Any], data: dict[str, Any]):
+        """The controller's context at the state read, with what is known of the ocean."""
+        x = data["x"]
+        if self.disturbance == "oracle":
+            self.model.set_current(data["current"])
+            return disturbed_context(self.model, x)
+        if self.disturbance == "none":
+            return None
+        observer = slot["observer"]
+        last = slot.get("x_last")
+        if last is not None and data["steps"] == slot["steps_last"] + 1:
+            observer.update(last, data["u_prev"], x)
+        slot["x_last"], slot["steps_last"] = x.copy(), data["steps"]
+        return observer.context(self.model, x)
+
+    def estimate(self, index: int = 0):
+        """The disturbance estimate of sub-env ``index`` (``"observer"`` mode), else ``None``."""
+        if self.disturbance != "observer" or index >= len(self._slots) or not self._slots[index]:
+            return None
+        return self._slots[index]["observer"].estimate
 
     def act(self, obs: np.ndarray, index: int = 0, episode_start: bool = False) -> np.ndarray:
         """Input (scaled to an action in [-1, 1]) for one observation."""
@@ -113,7 +178,7 @@ class ReferencePolicy:
         tasks.ee_attitude.set_reference(data["target_quaternion"])
         tasks.base_position.set_reference(slot["base"] if self.hold_base else data["x"][:3])
         ctrl.u_prev = np.clip(data["u_prev"], -self.input_limit, self.input_limit)
-        step = ctrl.compute(data["x"])
+        step = ctrl.compute(data["x"], ctx=self._context(slot, data))
         self.last_steps[index : index + 1] = [step]
         return (step.u / self.input_limit).astype(np.float32)
 
@@ -219,7 +284,7 @@ def _unwrapped(env: Any) -> Any:
     if hasattr(env, "envs"):
         return env.envs[0].unwrapped
     if hasattr(env, "get_attr"):  # subprocess vector envs: the constants by name
-        names = ("model", "input_limit", "du_max", "obstacle_margin", "sigma_min")
+        names = ("model", "input_limit", "du_max", "obstacle_margin", "sigma_min", "dt")
         try:
             values = [env.get_attr(n, [0])[0] for n in names]  # SB3
         except TypeError:

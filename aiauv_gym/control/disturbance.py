@@ -1,0 +1,296 @@
+r"""Online estimate of what the nominal model does not know: the current and a residual.
+
+One component for the reference controllers and the safety filter. From what a real
+vehicle has - the state (or its noisy estimate) at consecutive samples, the input
+held in between and the nominal model - :class:`DisturbanceObserver` estimates
+
+* the ocean current v_c [m/s] (a 3-vector, NWU world frame, slowly varying), and
+* a lumped generalised force residual tau_r [N, N m] (shape (6+n,)) for what the
+  current cannot explain (plant parameter mismatch: masses, damping, thruster gains).
+
+**Equations.** The plant obeys ``M zeta_dot = B u - n(x; v_c) + tau_r`` with n the
+bias ``C zeta + D zeta + g`` of the nominal model at current v_c (relative-velocity
+damping and added mass, :mod:`aiauv_gym.model.dynamics`). Over one control period dt
+with u held, the nominal model with the estimates predicts zeta_hat_{k+1}
+(one :meth:`AIAUV.step` at v_c_hat from x_k, plus ``M^-1 tau_r_hat dt``). The
+generalised-momentum innovation
+
+.. math:: e_k = M(\theta_k)\,(\zeta_{k+1} - \hat\zeta_{k+1}) / dt
+    \approx H_k (v_c - \hat v_c) + (\tau_r - \hat\tau_r)
+
+is the force the model with the estimates misses over the period: a discrete
+generalised-momentum observer (De Luca et al.), which needs no acceleration
+(velocity noise enters as a difference of consecutive samples, so it averages out
+under the low-pass below instead of being amplified). ``H_k = d e / d v_c`` (shape
+(6+n, 3)) is the sensitivity of the predicted momentum to the current, by finite
+differences of the same model step: the current acts through the relative-velocity
+damping and added mass, so H carries the structure that tells a current from other
+forces.
+
+* **Current**: a Kalman filter on v_c with a random-walk model (process noise
+  ``current_rate`` [m/s/sqrt(s)], which tracks a Gauss-Markov current) and the
+  innovation as the measurement (noise ``force_noise`` per DOF), re-linearised
+  at every sample (an extended Kalman filter: H at the latest estimate). Because the
+  damping is quadratic, H is small near zero relative velocity; each update is capped
+  at ``max_current_step`` [m/s] so the first steps do not overshoot.
+* **Residual**: the part of the innovation the current cannot explain,
+  ``(I - H H^+) e``, low-passed with time constant ``residual_time_constant`` [s].
+  The current gets first claim on every force in the range of H (a mismatch force
+  that looks like a current is taken as one: the total force, which is what control
+  needs, is still matched); the residual takes the rest.
+
+**Error bounds.** :class:`DisturbanceEstimate` carries, at every sample,
+
+* ``current_bound`` [m/s]: ``bound_sigma * sqrt(lambda_max(P))`` from the filter
+  covariance P plus the measured drift of the estimate over the last
+  ``bound_window`` samples (the lag of a moving current). It starts at
+  ``bound_sigma * initial_current_std`` and shrinks as the filter converges;
+* ``force_bound`` [N, N m] per DOF: a decaying peak of the post-update innovation
+  ``|e_k - H dv_k|`` (``max(|e_k|, a b_{k-1})``, ``a = exp(-dt / bound_window_s)``):
+  measured on the vehicle, what the model with the estimates still misses. This is
+  the generalised-force error a robust certificate margins for.
+
+The measured convergence times and error levels of these bounds (constant and
+Gauss-Markov currents, +-15 % mismatch, sensor noise) are in docs/ocean.md and
+tested in tests/test_disturbance.py.
+
+Using it: ``observer.update(x_prev, u, x_now)`` once per control period, then
+``observer.apply(model)`` (sets the model's current) and
+``disturbed_context(model, x, t, estimate.residual)`` (the context with the residual
+as a known generalised force) for the controller's or filter's model terms.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from aiauv_gym._validation import as_vector
+from aiauv_gym.control.context import ControlContext, build_context
+from aiauv_gym.errors import ConfigurationError
+from aiauv_gym.model import AIAUV
+
+
+class DisturbanceEstimate(NamedTuple):
+    """The observer's estimate at one sample.
+
+    Attributes:
+        current: Estimated current velocity, NWU world frame [m/s]. Shape (3,).
+        residual: Estimated lumped generalised force the model misses beyond the
+            current, in the model's generalised coordinates (base frame force and
+            moment, then joint torques) [N, N m]. Shape (6+n,).
+        current_bound: Error bound on ``||current - v_c||`` [m/s] (module doc).
+        force_bound: Per-DOF bound on the generalised force the model with the
+            estimates still misses [N, N m] (module doc). Shape (6+n,).
+        current_covariance: Filter covariance of the current [m^2/s^2]. Shape (3, 3).
+        samples: Number of updates since the last reset.
+    """
+
+    current: np.ndarray
+    residual: np.ndarray
+    current_bound: float
+    force_bound: np.ndarray
+    current_covariance: np.ndarray
+    samples: int
+
+
+def _positive(value: float, name: str, allow_zero: bool = False) -> float:
+    value = float(value)
+    ok = value >= 0 if allow_zero else value > 0
+    if not (ok and math.isfinite(value)):
+        raise ConfigurationError(f"{name} must be {'>= 0' if allow_zero else '> 0'}, got {value}")
+    return value
+
+
+class DisturbanceObserver:
+    """Current and residual estimator on the generalised momentum (module doc).
+
+    Args:
+        model: The nominal model (its parameters, integrator and substep are copied;
+            the observer never changes it).
+        dt: Control period [s]: the time between the states given to :meth:`update`.
+        current_rate: Random-walk intensity of the current [m/s/sqrt(s)]: how fast
+            the filter lets it move (0.01 tracks a Gauss-Markov current of 0.05 m/s
+            std and 100 s correlation time).
+        force_noise: Standard deviation of the innovation per DOF [N, N m]: a scalar
+            or shape (6+n,).
+        initial_current_std: Prior standard deviation of each current component [m/s].
+        residual_time_constant: Low-pass time constant of the residual [s]; ``inf``
+            switches the residual off.
+        max_current_step: Largest change of the current estimate per update [m/s].
+        max_current: Largest speed of the current estimate [m/s].
+        bound_sigma: Factor on the filter standard deviation in ``current_bound``.
+        bound_window_s: Memory of the bounds' measured parts [s].
+        fd_step: Finite-difference step of H [m/s].
+
+    Raises:
+        ConfigurationError: For non-positive periods, noises or limits.
+    """
+
+    def __init__(
+        self,
+        model: AIAUV,
+        dt: float,
+        current_rate: float = 0.01,
+        force_noise: float | np.ndarray = 5.0,
+        initial_current_std: float = 0.5,
+        residual_time_constant: float = 5.0,
+        max_current_step: float = 0.05,
+        max_current: float = 2.0,
+        bound_sigma: float = 3.0,
+        bound_window_s: float = 5.0,
+        fd_step: float = 1e-3,
+    ) -> None:
+        self.dt = _positive(dt, "dt")
+        self.current_rate = _positive(current_rate, "current_rate", allow_zero=True)
+        self.initial_current_std = _positive(initial_current_std, "initial_current_std")
+        self.residual_time_constant = _positive(residual_time_constant, "residual_time_constant")
+        self.max_current_step = _positive(max_current_step, "max_current_step")
+        self.max_current = _positive(max_current, "max_current")
+        self.bound_sigma = _positive(bound_sigma, "bound_sigma")
+        self.bound_window_s = _positive(bound_window_s, "bound_window_s")
+        self.fd_step = _positive(fd_step, "fd_step")
+        self._model = AIAUV(
+            model.params, integrator=model.integrator, max_substep=model.max_substep
+        )
+        self.n_dof = self._model.n_dof
+        noise = np.broadcast_to(np.asarray(force_noise, dtype=np.float64), (self.n_dof,)).copy()
+        if not np.all(noise > 0) or not np.all(np.isfinite(noise)):
+            raise ConfigurationError(f"force_noise must be positive and finite, got {force_noise}")
+        self.force_noise = noise
+        self._r = np.diag(noise**2)
+        self._window = max(1, int(round(self.bound_window_s / self.dt)))
+        self._decay = math.exp(-self.dt / self.bound_window_s)
+        self._beta = (
+            0.0
+            if math.isinf(self.residual_time_constant)
+            else (1.0 - math.exp(-self.dt / self.residual_time_constant))
+        )
+        self.reset()
+
+    # ------------------------------------------------------------------ state
+    def reset(self, current: object | None = None, residual: object | None = None) -> None:
+        """Start over from a prior current [m/s] and residual [N, N m] (zero by default)."""
+        self._vc = np.zeros(3) if current is None else as_vector(current, 3, "current").copy()
+        self._tau = (
+            np.zeros(self.n_dof)
+            if residual is None
+            else as_vector(residual, self.n_dof, "residual").copy()
+        )
+        self._p = np.eye(3) * self.initial_current_std**2
+        self._force_bound = np.full(self.n_dof, np.inf)
+        self._history: list[np.ndarray] = [self._vc.copy()]
+        self._samples = 0
+
+    @property
+    def estimate(self) -> DisturbanceEstimate:
+        """The estimate after the last :meth:`update` (the prior after :meth:`reset`)."""
+        sigma = math.sqrt(max(float(np.linalg.eigvalsh(self._p)[-1]), 0.0))
+        hist = np.asarray(self._history)
+        drift = float(np.max(np.linalg.norm(hist - hist[-1], axis=1))) if len(hist) > 1 else 0.0
+        return DisturbanceEstimate(
+            self._vc.copy(),
+            self._tau.copy(),
+            self.bound_sigma * sigma + drift,
+            self._force_bound.copy(),
+            self._p.copy(),
+            self._samples,
+        )
+
+    # ----------------------------------------------------------------- update
+    def _predict(self, x: np.ndarray, u: np.ndarray, current: np.ndarray) -> np.ndarray:
+        """zeta_{k+1} of the nominal model at ``current`` from x_k with u held."""
+        self._model.set_current(current)
+        return self._model.step(x, u, self.dt)[self._model.n_config :]
+
+    def update(self, x: object, u: object, x_next: object) -> DisturbanceEstimate:
+        """One control period: x_k, the input u_k held over it, and x_{k+1}.
+
+        Args:
+            x: State (or its estimate) at the start of the period. Shape (13+2n,).
+            u: Input applied over the period [N, N m]. Shape (p+n,).
+            x_next: State (or its estimate) at the end of the period. Shape (13+2n,).
+
+        Returns:
+            The updated :attr:`estimate`.
+        """
+        model = self._model
+        x = model.check_state(x)
+        x_next = model.check_state(x_next)
+        u = as_vector(u, model.n_inputs, "input u")
+        nc = model.n_config
+        mass = model.mass_matrix(x[7:nc])
+        base = self._predict(x, u, self._vc)
+        zeta0 = base + np.linalg.solve(mass, self._tau) * self.dt
+        e = mass @ (x_next[nc:] - zeta0) / self.dt
+        h = np.empty((self.n_dof, 3))
+        for j in range(3):
+            vc = self._vc.copy()
+            vc[j] += self.fd_step
+            h[:, j] = mass @ (self._predict(x, u, vc) - base) / (self.fd_step * self.dt)
+        # Kalman update of the current (random walk)
+        p = self._p + np.eye(3) * self.current_rate**2 * self.dt
+        s = h @ p @ h.T + self._r
+        gain = np.linalg.solve(s, h @ p).T  # P H^T S^-1, S symmetric
+        dv = gain @ e
+        norm = float(np.linalg.norm(dv))
+        if norm > self.max_current_step:
+            dv *= self.max_current_step / norm
+        self._p = (np.eye(3) - gain @ h) @ p
+        self._p = 0.5 * (self._p + self._p.T)
+        vc = self._vc + dv
+        speed = float(np.linalg.norm(vc))
+        if speed > self.max_current:
+            vc *= self.max_current / speed
+        self._vc = vc
+        # residual: the part of the innovation the current cannot explain
+        post = e - h @ dv
+        if self._beta > 0.0:
+            coef, *_ = np.linalg.lstsq(h, post, rcond=None)
+            self._tau = self._tau + self._beta * (post - h @ coef)
+        self._force_bound = np.maximum(
+            np.abs(post), self._decay * np.where(np.isinf(self._force_bound), 0, self._force_bound)
+        )
+        self._history.append(vc.copy())
+        if len(self._history) > self._window:
+            del self._history[0]
+        self._samples += 1
+        return self.estimate
+
+    # -------------------------------------------------------------- consumers
+    def apply(self, model: AIAUV) -> None:
+        """Set ``model``'s current to the estimate (its damping and added mass then use it)."""
+        model.set_current(self._vc)
+
+    def context(self, model: AIAUV, x: np.ndarray, t: float = 0.0) -> ControlContext:
+        """:func:`disturbed_context` of ``model`` with the current and residual estimates."""
+        self.apply(model)
+        return disturbed_context(model, x, t, self._tau)
+
+
+def disturbed_context(
+    model: AIAUV, x: np.ndarray, t: float = 0.0, residual: np.ndarray | None = None
+) -> ControlContext:
+    """:func:`build_context` with a known generalised force ``residual`` [N, N m] added.
+
+    The model's own current (set with :meth:`AIAUV.set_current`) is included as
+    always; ``residual`` (shape (6+n,), or ``None``/zero for none) enters as a force
+    on the right-hand side, ``M zeta_dot = B u - bias + residual``: the context's
+    ``bias`` becomes ``bias - residual`` and ``zeta_drift`` gets ``M^-1 residual``, so
+    every task and barrier sees it as a feed-forward term. Without a residual the
+    context is :func:`build_context`'s, bit for bit.
+    """
+    ctx = build_context(model, x, t)
+    if residual is None:
+        return ctx
+    residual = as_vector(residual, model.n_dof, "residual")
+    if not np.any(residual):
+        return ctx
+    terms = ctx.terms
+    terms = terms._replace(
+        bias=terms.bias - residual,
+        zeta_drift=terms.zeta_drift + np.linalg.solve(terms.M, residual),
+    )
+    return ctx._replace(terms=terms)
