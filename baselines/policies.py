@@ -39,6 +39,11 @@ DISTURBANCE_MODES = ("none", "observer", "oracle")
 """What the reference controller's model knows of the ocean: nothing (still water),
 the online estimate, or (for diagnosis only) the env's true current."""
 
+DISTURBANCE_GAINS = ThesisGains(tightening=0.01)
+"""Default gains with ``disturbance="observer"`` or ``"oracle"``: the thesis's, with a
+barrier tightening of 0.01 (instead of 1e-3) for the estimate's error and the larger
+inter-sample motion of a vehicle held against a current (docs/ocean.md)."""
+
 
 class ReferencePolicy:
     """The thesis's CLF-ECBF QP controller as an SB3-style policy.
@@ -61,7 +66,8 @@ class ReferencePolicy:
         observer: Keyword arguments of the
             :class:`~aiauv_gym.control.disturbance.DisturbanceObserver`.
         gains: Task and barrier parameters (default
-            :class:`~aiauv_gym.control.controller.ThesisGains`).
+            :class:`~aiauv_gym.control.controller.ThesisGains`, or
+            :data:`DISTURBANCE_GAINS` with a disturbance model).
     """
 
     def __init__(
@@ -85,7 +91,7 @@ class ReferencePolicy:
         self.hold_base = hold_base
         self.disturbance = disturbance
         self.observer_kwargs = dict(observer or {})
-        self.gains = gains
+        self.gains = DISTURBANCE_GAINS if gains is None and disturbance != "none" else gains
         self.dt = float(base.dt)
         self.model = AIAUV(max_substep=base.model.max_substep)
         self.input_limit = float(base.input_limit)

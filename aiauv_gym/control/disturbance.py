@@ -124,6 +124,10 @@ class DisturbanceObserver:
         bound_sigma: Factor on the filter standard deviation in ``current_bound``.
         bound_window_s: Memory of the bounds' measured parts [s].
         fd_step: Finite-difference step of H [m/s].
+        adaptive_noise: Raise the innovation noise per DOF to the running mean square
+            of the post-update innovation (memory ``bound_window_s``), so sensor noise
+            and unmodelled forces that come and go (mismatch of inertia or thrust)
+            slow the current estimate instead of shaking it.
 
     Raises:
         ConfigurationError: For non-positive periods, noises or limits.
@@ -142,6 +146,7 @@ class DisturbanceObserver:
         bound_sigma: float = 3.0,
         bound_window_s: float = 5.0,
         fd_step: float = 1e-3,
+        adaptive_noise: bool = True,
     ) -> None:
         self.dt = _positive(dt, "dt")
         self.current_rate = _positive(current_rate, "current_rate", allow_zero=True)
@@ -160,7 +165,8 @@ class DisturbanceObserver:
         if not np.all(noise > 0) or not np.all(np.isfinite(noise)):
             raise ConfigurationError(f"force_noise must be positive and finite, got {force_noise}")
         self.force_noise = noise
-        self._r = np.diag(noise**2)
+        self.adaptive_noise = bool(adaptive_noise)
+        self._beta_noise = 1.0 - math.exp(-self.dt / self.bound_window_s)
         self._window = max(1, int(round(self.bound_window_s / self.dt)))
         self._decay = math.exp(-self.dt / self.bound_window_s)
         self._beta = (
@@ -180,6 +186,8 @@ class DisturbanceObserver:
             else as_vector(residual, self.n_dof, "residual").copy()
         )
         self._p = np.eye(3) * self.initial_current_std**2
+        self._r2 = self.force_noise**2
+        self._ms = np.zeros(self.n_dof)
         self._force_bound = np.full(self.n_dof, np.inf)
         self._history: list[np.ndarray] = [self._vc.copy()]
         self._samples = 0
@@ -232,7 +240,7 @@ class DisturbanceObserver:
             h[:, j] = mass @ (self._predict(x, u, vc) - base) / (self.fd_step * self.dt)
         # Kalman update of the current (random walk)
         p = self._p + np.eye(3) * self.current_rate**2 * self.dt
-        s = h @ p @ h.T + self._r
+        s = h @ p @ h.T + np.diag(self._r2)
         gain = np.linalg.solve(s, h @ p).T  # P H^T S^-1, S symmetric
         dv = gain @ e
         norm = float(np.linalg.norm(dv))
@@ -250,6 +258,9 @@ class DisturbanceObserver:
         if self._beta > 0.0:
             coef, *_ = np.linalg.lstsq(h, post, rcond=None)
             self._tau = self._tau + self._beta * (post - h @ coef)
+        if self.adaptive_noise:
+            self._ms = self._ms + self._beta_noise * (post * post - self._ms)
+            self._r2 = np.maximum(self.force_noise**2, self._ms)
         self._force_bound = np.maximum(
             np.abs(post), self._decay * np.where(np.isinf(self._force_bound), 0, self._force_bound)
         )
