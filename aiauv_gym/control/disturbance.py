@@ -45,10 +45,13 @@ forces.
   covariance P plus the measured drift of the estimate over the last
   ``bound_window`` samples (the lag of a moving current). It starts at
   ``bound_sigma * initial_current_std`` and shrinks as the filter converges;
-* ``force_bound`` [N, N m] per DOF: a decaying peak of the post-update innovation
-  ``|e_k - H dv_k|`` (``max(|e_k|, a b_{k-1})``, ``a = exp(-dt / bound_window_s)``):
-  measured on the vehicle, what the model with the estimates still misses. This is
-  the generalised-force error a robust certificate margins for.
+* ``force_bound`` [N, N m] per DOF: a decaying peak of the innovation,
+  ``b_k = max(|e_k|, a b_{k-1})`` with ``a = exp(-dt / bound_window_s)``: measured on
+  the vehicle, what the model with the estimates has missed over one period lately.
+  It is the generalised-force error a robust certificate margins for; it is an
+  empirical envelope, not a guarantee: a new, larger disturbance exceeds it once
+  (measured: its norm covers the next innovation's norm in >= 90 % of the steps
+  under +-15 % damping mismatch in a current; per DOF far less often).
 
 The measured convergence times and error levels of these bounds (constant and
 Gauss-Markov currents, +-15 % mismatch, sensor noise) are in docs/ocean.md and
@@ -129,6 +132,11 @@ class DisturbanceObserver:
             and unmodelled forces that come and go (mismatch of inertia or thrust)
             slow the current estimate instead of shaking it.
 
+    Attributes:
+        last_innovation: The innovation e_k of the last :meth:`update`, before it
+            corrected the estimates: the generalised force [N, N m] the model with the
+            previous estimates missed over that period. Shape (6+n,).
+
     Raises:
         ConfigurationError: For non-positive periods, noises or limits.
     """
@@ -191,6 +199,7 @@ class DisturbanceObserver:
         self._force_bound = np.full(self.n_dof, np.inf)
         self._history: list[np.ndarray] = [self._vc.copy()]
         self._samples = 0
+        self.last_innovation = np.zeros(self.n_dof)
 
     @property
     def estimate(self) -> DisturbanceEstimate:
@@ -233,6 +242,7 @@ class DisturbanceObserver:
         base = self._predict(x, u, self._vc)
         zeta0 = base + np.linalg.solve(mass, self._tau) * self.dt
         e = mass @ (x_next[nc:] - zeta0) / self.dt
+        self.last_innovation = e.copy()
         h = np.empty((self.n_dof, 3))
         for j in range(3):
             vc = self._vc.copy()
@@ -262,7 +272,7 @@ class DisturbanceObserver:
             self._ms = self._ms + self._beta_noise * (post * post - self._ms)
             self._r2 = np.maximum(self.force_noise**2, self._ms)
         self._force_bound = np.maximum(
-            np.abs(post), self._decay * np.where(np.isinf(self._force_bound), 0, self._force_bound)
+            np.abs(e), self._decay * np.where(np.isinf(self._force_bound), 0, self._force_bound)
         )
         self._history.append(vc.copy())
         if len(self._history) > self._window:

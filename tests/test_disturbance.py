@@ -1,0 +1,162 @@
+"""The online disturbance estimate (current and residual) and the reference controller using it."""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import aiauv_gym  # noqa: F401
+from aiauv_gym.control.context import build_context
+from aiauv_gym.control.disturbance import DisturbanceObserver, disturbed_context
+from aiauv_gym.errors import ConfigurationError
+from aiauv_gym.model import AIAUV, VehicleParams
+from aiauv_gym.model.current import GaussMarkovCurrent
+from baselines import ReferencePolicy
+
+ENV = "aiauv_gym/AIAUVReach-v1"
+CONVERGENCE_S = 2.0
+"""Documented (docs/ocean.md): a constant 0.3 m/s current is estimated to within
+0.02 m/s within this time of the episode start (measured: 0.8-0.9 s)."""
+
+
+def _run(env_kwargs: dict, steps: int, seed: int = 0, **policy_kwargs):
+    """Observer-mode reference controller; per step (true current, estimate, info)."""
+    env = gym.make(ENV, action_mode="inputs", **env_kwargs)
+    policy = ReferencePolicy(env, "hierarchical", disturbance="observer", **policy_kwargs)
+    obs, _ = env.reset(seed=seed)
+    out = []
+    for _ in range(steps):
+        obs, _, term, trunc, info = env.step(policy.predict(obs)[0])
+        est = policy.estimate()
+        out.append((env.unwrapped.current_velocity, est, info, policy))
+        if term or trunc:
+            break
+    return out
+
+
+def test_disturbed_context_is_build_context_without_residual():
+    model = AIAUV()
+    model.set_current([0.1, -0.2, 0.05])
+    x = model.initial_state(
+        theta=[0.4, -0.2, 0.3, 0.1, 0.5, 0, -0.3, 0.2], zeta=np.linspace(-0.1, 0.1, 14)
+    )
+    ref = build_context(model, x, 0.3)
+    for res in (None, np.zeros(14)):
+        ctx = disturbed_context(model, x, 0.3, res)
+        for a, b in zip(ref.terms, ctx.terms, strict=True):
+            assert np.array_equal(a, b)
+
+
+def test_residual_enters_as_a_generalised_force():
+    """M (zeta_dot' - zeta_dot) = tau_r for every input: the residual is a force on the rhs."""
+    model = AIAUV()
+    x = model.initial_state(theta=[0.4, -0.2, 0.3, 0.1, 0.5, 0, -0.3, 0.2])
+    tau = np.random.default_rng(0).normal(size=14) * 10.0
+    ref, ctx = build_context(model, x), disturbed_context(model, x, 0.0, tau)
+    u = np.random.default_rng(1).uniform(-50, 50, 15)
+    acc_ref = ref.terms.zeta_drift + ref.terms.zeta_input @ u
+    acc = ctx.terms.zeta_drift + ctx.terms.zeta_input @ u
+    np.testing.assert_allclose(ctx.terms.M @ (acc - acc_ref), tau, atol=1e-9)
+    np.testing.assert_allclose(ref.terms.bias - ctx.terms.bias, tau, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [{"dt": 0.0}, {"current_rate": -1.0}, {"force_noise": 0.0}, {"max_current_step": math.nan}],
+)
+def test_observer_rejects_bad_settings(kwargs):
+    args = {"dt": 0.1, **kwargs}
+    with pytest.raises(ConfigurationError):
+        DisturbanceObserver(AIAUV(), **args)
+
+
+def test_observer_leaves_the_model_alone():
+    model = AIAUV()
+    obs = DisturbanceObserver(model, 0.1)
+    x = model.initial_state()
+    obs.update(x, np.ones(15), model.step(x, np.ones(15), 0.1))
+    assert not np.any(model.current)
+
+
+@pytest.mark.parametrize("psi", [0.0, 2.3, -1.9])
+def test_constant_current_converges_within_documented_time_and_bound(psi):
+    vc = 0.3 * np.array([math.cos(psi), math.sin(psi), 0.0])
+    rows = _run({"current": vc}, 60)
+    err = np.array([np.linalg.norm(e.current - v) for v, e, _, _ in rows])
+    bound = np.array([e.current_bound for _, e, _, _ in rows])
+    k = int(round(CONVERGENCE_S / 0.1))
+    assert np.all(err[k:] <= 0.02), err
+    assert np.all(err <= bound)
+    assert bound[-1] < 0.25 * bound[0]  # the bound shrinks as the filter converges
+    # a pure current leaves (almost) no residual: the current took the force
+    assert np.max(np.abs(rows[-1][1].residual)) < 0.5
+
+
+def test_gauss_markov_current_tracked_within_bound():
+    current = GaussMarkovCurrent(mean_speed=0.25, mean_direction=1.0, direction_std=0.2)
+    rows = _run({"current": current}, 80, seed=3)
+    truth = np.array([v for v, *_ in rows])
+    assert np.ptp(truth, axis=0).max() > 1e-3  # the current did move
+    err = np.array([np.linalg.norm(e.current - v) for v, e, _, _ in rows])
+    bound = np.array([e.current_bound for _, e, _, _ in rows])
+    k = int(round(CONVERGENCE_S / 0.1))
+    assert np.all(err[k:] <= 0.03)
+    assert np.all(err <= bound)
+
+
+@pytest.mark.parametrize("factor", [0.85, 1.15])
+def test_damping_mismatch_in_a_current_force_matched(factor):
+    """With +-15 % damping the estimate explains the plant's force: its innovation is a
+    small part of what the nominal still-water model misses, within the force bound."""
+    params = VehicleParams.eelume().perturbed(damping=factor)
+    env_kwargs = {"current": (0.0, 0.25, 0.0), "plant_params": params}
+    env = gym.make(ENV, action_mode="inputs", **env_kwargs)
+    policy = ReferencePolicy(env, "hierarchical", disturbance="observer")
+    nominal = AIAUV(max_substep=env.unwrapped.model.max_substep)
+    obs, _ = env.reset(seed=1)
+    raw, left, covered, prev = [], [], [], None
+    for k in range(60):
+        x = env.unwrapped.state.copy()
+        obs, _, _, _, info = env.step(policy.predict(obs)[0])
+        if k == 0:
+            continue
+        nc = nominal.n_config
+        mass = nominal.mass_matrix(x[7:nc])
+        d = mass @ (env.unwrapped.state[nc:] - nominal.step(x, info["applied_input"], 0.1)[nc:])
+        raw.append(np.linalg.norm(d / 0.1))
+        e = policy._slots[0]["observer"].last_innovation
+        left.append(np.linalg.norm(e))
+        if prev is not None and k > 30:
+            covered.append(np.linalg.norm(e) <= np.linalg.norm(prev))
+        prev = policy.estimate().force_bound
+    raw, left = np.array(raw), np.array(left)
+    assert np.median(left[30:]) < 0.25 * np.median(raw[30:])
+    assert np.mean(covered) >= 0.9
+    # the current estimate absorbs the damping error: it is off, but not by more
+    # than the damping factor explains (|v_c| scales about as sqrt(factor))
+    est = policy.estimate().current
+    assert abs(np.linalg.norm(est) - 0.25) < 0.25 * abs(1 - math.sqrt(factor)) + 0.03
+
+
+def test_reference_controller_reaches_target_in_a_current():
+    """Fast subset: one short episode in 0.25 m/s; the still-water controller misses it."""
+    vc = (0.0, -0.25, 0.0)
+    rows = _run({"current": vc}, 300, seed=0)
+    assert rows[-1][2]["is_success"]
+    assert min(info["min_barrier"] for *_, info, _ in rows) >= 0.0
+
+
+@pytest.mark.slow
+def test_reference_controller_in_current_twenty_episodes():
+    """20 seeded episodes, the current along 45 deg * (seed mod 8) at 0.25 m/s."""
+    successes, violating = 0, 0
+    for seed in range(20):
+        psi = math.radians(45.0 * (seed % 8))
+        vc = 0.25 * np.array([math.cos(psi), math.sin(psi), 0.0])
+        rows = _run({"current": vc}, 600, seed=seed)
+        successes += bool(rows[-1][2]["is_success"])
+        violating += any(info["min_barrier"] < 0.0 for *_, info, _ in rows)
+    assert successes >= 16
