@@ -10,8 +10,10 @@ estimate gives). Episode ``i`` (seed ``i``) has its current along
 Reported per condition and mode: successes (``is_success`` at the end), episodes
 with a violating step (any barrier < 0 at a control sample), violating steps, the
 lowest barrier, and for the observer the current error at the end and the time
-until it stays within 0.02 m/s. Writes JSON and, with ``--docs``, the table into
-docs/ocean.md between its markers.
+until it stays within 0.02 m/s. Every episode is appended to OUT/episodes.jsonl as it
+ends (``--resume`` runs only the missing ones, ``--episodes 0`` only summarises);
+writes the summary JSON and, with ``--docs``, the table into docs/ocean.md between
+its markers.
 
     python benchmarks/ocean_reference.py --episodes 20 --workers 2 --out runs/ocean --docs
 """
@@ -52,17 +54,20 @@ def mismatch(f: float) -> VehicleParams:
 
 
 CONDITIONS = {
-    "still water": {"episodes": 10, "current": False},
     "0.25 m/s, 8 directions": {"episodes": 20},
-    "Gauss-Markov, mean 0.25 m/s": {"episodes": 10, "gauss_markov": True},
-    "0.25 m/s + mismatch +15 %": {"episodes": 20, "mismatch": 0.15},
-    "0.25 m/s + mismatch -15 %": {"episodes": 20, "mismatch": -0.15},
-    "0.25 m/s + mismatch +20 %": {"episodes": 10, "mismatch": 0.2},
-    "0.25 m/s + mismatch -20 %": {"episodes": 10, "mismatch": -0.2},
-    "0.25 m/s + sensor noise (estimated state)": {"episodes": 10, "noise": True},
+    "0.25 m/s + mismatch +15 %": {"episodes": 8, "mismatch": 0.15},
+    "0.25 m/s + mismatch -15 %": {"episodes": 8, "mismatch": -0.15},
+    "Gauss-Markov, mean 0.25 m/s": {"episodes": 8, "gauss_markov": True},
+    "0.25 m/s + sensor noise (estimated state)": {"episodes": 8, "noise": True},
+    "still water + mismatch +15 %": {"episodes": 4, "mismatch": 0.15, "current": False},
+    "0.25 m/s + mismatch +20 %": {"episodes": 4, "mismatch": 0.2},
+    "0.25 m/s + mismatch -20 %": {"episodes": 4, "mismatch": -0.2},
+    "still water": {"episodes": 4, "current": False},
 }
+"""Per condition its episode count (run in this order, the goal's conditions first)."""
 ORACLE = ("0.25 m/s, 8 directions", "0.25 m/s + mismatch +15 %")
-"""Conditions also run with the true current handed to the controller."""
+"""Conditions also run with the true current handed to the controller (first 8 seeds)."""
+ORACLE_EPISODES = 8
 
 
 def env_kwargs(spec: dict, i: int) -> dict:
@@ -187,25 +192,42 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--out", type=Path, default=Path("runs/ocean"))
     parser.add_argument("--docs", action="store_true", help="write the table into docs/ocean.md")
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="keep the episodes of OUT/episodes.jsonl, run the rest",
+    )
     args = parser.parse_args()
     jobs = []
     for condition in args.conditions:
-        n = args.episodes or CONDITIONS[condition]["episodes"]
-        modes = list(args.modes)
+        n = CONDITIONS[condition]["episodes"] if args.episodes is None else args.episodes
+        jobs += [(condition, mode, i) for mode in args.modes for i in range(n)]
         if condition in ORACLE and not args.no_oracle:
-            modes.append("oracle")
-        jobs += [(condition, mode, i) for mode in modes for i in range(n)]
+            jobs += [(condition, "oracle", i) for i in range(min(n, ORACLE_EPISODES))]
     start = time.perf_counter()
-    if args.workers > 1:
-        with ProcessPoolExecutor(args.workers) as pool:
-            rows = list(pool.map(episode, jobs))
-    else:
-        rows = [episode(job) for job in jobs]
+    args.out.mkdir(parents=True, exist_ok=True)
+    log = args.out / "episodes.jsonl"
+    rows = [json.loads(line) for line in log.read_text().splitlines()] if args.resume else []
+    done = {(r["condition"], r["mode"], r["seed"]) for r in rows}
+    todo = [job for job in jobs if job not in done]
+    with log.open("a" if args.resume else "w") as f:
+        if args.workers > 1:
+            with ProcessPoolExecutor(args.workers) as pool:
+                results = pool.map(episode, todo)
+                for row in results:
+                    f.write(json.dumps(row) + "\n")
+                    f.flush()
+                    rows.append(row)
+        else:
+            for job in todo:
+                row = episode(job)
+                f.write(json.dumps(row) + "\n")
+                f.flush()
+                rows.append(row)
     summary = summarise(rows)
     text = table(summary)
     print(text)
-    print(f"{len(rows)} episodes in {time.perf_counter() - start:.0f} s")
-    args.out.mkdir(parents=True, exist_ok=True)
+    print(f"{len(rows)} episodes ({len(todo)} run now in {time.perf_counter() - start:.0f} s)")
     (args.out / "ocean_reference.json").write_text(
         json.dumps({"episodes": rows, "summary": summary}, indent=1)
     )
