@@ -25,12 +25,15 @@ from typing import Any
 import numpy as np
 
 from aiauv_gym.control.controller import (
+    RECOMMENDED,
+    CLFECBFController,
     ThesisGains,
     hierarchical_controller,
     n_task_controller,
     thesis_tasks,
 )
 from aiauv_gym.control.disturbance import DisturbanceObserver, disturbed_context
+from aiauv_gym.control.tasks import BaseAttitudeTask
 from aiauv_gym.errors import ConfigurationError
 from aiauv_gym.model import AIAUV
 
@@ -65,6 +68,10 @@ class ReferencePolicy:
             measurements, not a real vehicle).
         observer: Keyword arguments of the
             :class:`~aiauv_gym.control.disturbance.DisturbanceObserver`.
+        base_attitude: Add a :class:`~aiauv_gym.control.tasks.BaseAttitudeTask`
+            holding the base attitude of the episode start, with the base-position
+            task (lowest level of the hierarchical controller; in the N-task QP with
+            the base-position task's weight). Not in the thesis; off by default.
         gains: Task and barrier parameters (default
             :class:`~aiauv_gym.control.controller.ThesisGains`, or
             :data:`DISTURBANCE_GAINS` with a disturbance model).
@@ -78,6 +85,7 @@ class ReferencePolicy:
         disturbance: str = "none",
         observer: dict[str, Any] | None = None,
         gains: ThesisGains | None = None,
+        base_attitude: bool = False,
     ):
         if kind not in KINDS:
             raise ConfigurationError(f"kind must be one of {KINDS}, got {kind!r}")
@@ -93,6 +101,7 @@ class ReferencePolicy:
         self.observer_kwargs = dict(observer or {})
         self.gains = DISTURBANCE_GAINS if gains is None and disturbance != "none" else gains
         self.dt = float(base.dt)
+        self.base_attitude = bool(base_attitude)
         self.model = AIAUV(max_substep=base.model.max_substep)
         self.input_limit = float(base.input_limit)
         self.du_max = float(base.du_max)
@@ -137,8 +146,21 @@ class ReferencePolicy:
 
     def _controller(self, obstacle: tuple[np.ndarray, float]):
         tasks = thesis_tasks(self.model, obstacles=[obstacle], gains=self.gains)
-        build = hierarchical_controller if self.kind == "hierarchical" else n_task_controller
-        return tasks, build(self.model, tasks, du_max=self.du_max)
+        if not self.base_attitude:
+            build = hierarchical_controller if self.kind == "hierarchical" else n_task_controller
+            return tasks, build(self.model, tasks, du_max=self.du_max), None
+        g = self.gains if self.gains is not None else ThesisGains()
+        eps, w = g.epsilon[2], g.weights[2]  # the base-position task's
+        att = BaseAttitudeTask(epsilon=eps, weight=w)
+        att.value_offset = tasks.base_position.value_offset
+        level1 = [*tasks.barriers, tasks.ee_position, tasks.ee_attitude]
+        level2 = [tasks.base_position, att, tasks.joint_velocity]
+        if self.kind == "hierarchical":  # as hierarchical_controller, one task more
+            kwargs = {**RECOMMENDED, "preserve": "outputs", "output_tol": 1e-4}
+            levels = [level1, level2]
+        else:
+            kwargs, levels = dict(RECOMMENDED), [level1 + level2]
+        return tasks, CLFECBFController(self.model, levels, du_max=self.du_max, **kwargs), att
 
     def _slot(self, i: int, data: dict[str, Any], start: bool) -> dict[str, Any]:
         while len(self._slots) <= i:
@@ -147,8 +169,10 @@ class ReferencePolicy:
         centre, radius = data["obstacle"]
         new_episode = start or data["steps"] == 0
         if new_episode or slot is None or np.linalg.norm(slot["centre"] - centre) > 1e-3:
-            tasks, ctrl = self._controller(data["obstacle"])
+            tasks, ctrl, att = self._controller(data["obstacle"])
             slot = {"tasks": tasks, "ctrl": ctrl, "centre": centre, "base": data["x"][:3].copy()}
+            if att is not None:
+                att.set_reference(data["x"][3:7])
             if self.disturbance == "observer":
                 slot["observer"] = DisturbanceObserver(self.model, self.dt, **self.observer_kwargs)
             self._slots[i] = slot
