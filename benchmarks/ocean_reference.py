@@ -5,7 +5,8 @@ safety filter, full 600-step episodes) in currents the nominal model does not kn
 with three models of the ocean: ``none`` (still water, today's controller),
 ``observer`` (the online :class:`~aiauv_gym.control.disturbance.DisturbanceObserver`)
 and ``oracle`` (the env's true current handed to the model: what a perfect
-estimate gives). Episode ``i`` (seed ``i``) has its current along
+estimate gives); ``+attitude`` adds the base-attitude hold
+(``ReferencePolicy(..., base_attitude=True)``). Episode ``i`` (seed ``i``) has its current along
 ``45 deg * (i mod 8)``, so 8 or more episodes cover the 8 horizontal directions.
 Reported per condition and mode: successes (``is_success`` at the end), episodes
 with a violating step (any barrier < 0 at a control sample), violating steps, the
@@ -68,6 +69,8 @@ CONDITIONS = {
 ORACLE = ("0.25 m/s, 8 directions", "0.25 m/s + mismatch +15 %")
 """Conditions also run with the true current handed to the controller (first 8 seeds)."""
 ORACLE_EPISODES = 8
+MODES = ("none", "none+attitude", "observer", "observer+attitude", "oracle")
+"""The controller's ocean model, ``+attitude`` with ``base_attitude=True``."""
 
 
 def env_kwargs(spec: dict, i: int) -> dict:
@@ -89,7 +92,10 @@ def episode(args: tuple[str, str, int]) -> dict:
     """One seeded episode of ``condition`` with the controller's ``mode``."""
     condition, mode, i = args
     env = gym.make(ENV, **env_kwargs(CONDITIONS[condition], i))
-    policy = ReferencePolicy(env, "hierarchical", disturbance=mode)
+    disturbance, _, extra = mode.partition("+")
+    policy = ReferencePolicy(
+        env, "hierarchical", disturbance=disturbance, base_attitude=extra == "attitude"
+    )
     obs, _ = env.reset(seed=i)
     base = env.unwrapped
     lowest, violating, errors = math.inf, 0, []
@@ -128,7 +134,7 @@ def summarise(rows: list[dict]) -> list[dict]:
     """Per (condition, mode): counts and extremes."""
     out = []
     for condition in CONDITIONS:
-        for mode in ("none", "observer", "oracle"):
+        for mode in MODES:
             sel = [r for r in rows if r["condition"] == condition and r["mode"] == mode]
             if not sel:
                 continue

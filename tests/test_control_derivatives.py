@@ -15,6 +15,7 @@ from aiauv_gym.control.barriers import (
 )
 from aiauv_gym.control.context import build_context
 from aiauv_gym.control.tasks import (
+    BaseAttitudeTask,
     BasePositionTask,
     EndEffectorAttitudeTask,
     EndEffectorPositionTask,
@@ -46,8 +47,14 @@ def _items(model, rng):
     pos.set_reference(rng.normal(size=3), rng.normal(size=3) * 0.1, rng.normal(size=3) * 0.1)
     base = BasePositionTask()
     base.set_reference(rng.normal(size=3), rng.normal(size=3) * 0.1, rng.normal(size=3) * 0.1)
+    base_att = BaseAttitudeTask()
+    base_att.set_reference(
+        quat_from_axis_angle(rng.normal(size=3), 0.5),
+        rng.normal(size=3) * 0.2,
+        rng.normal(size=3) * 0.1,
+    )
     return {
-        "tasks": [pos, att, base, JointVelocityTask(model.n_joints)],
+        "tasks": [pos, att, base, base_att, JointVelocityTask(model.n_joints)],
         "barriers": [
             SphereObstacleBarrier(rng.normal(size=3) + 3.0, 0.3),
             ActuationIndexBarrier(model),
