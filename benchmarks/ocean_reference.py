@@ -32,6 +32,7 @@ import gymnasium as gym
 import numpy as np
 
 import aiauv_gym  # noqa: F401  (registers the ids)
+from aiauv_gym.control import ThesisGains
 from aiauv_gym.envs.ocean import DEFAULT_SENSOR_NOISE
 from aiauv_gym.model import VehicleParams
 from aiauv_gym.model.current import GaussMarkovCurrent
@@ -63,6 +64,11 @@ CONDITIONS = {
     "still water + mismatch +15 %": {"episodes": 4, "mismatch": 0.15, "current": False},
     "0.25 m/s + mismatch +20 %": {"episodes": 4, "mismatch": 0.2},
     "0.25 m/s + mismatch -20 %": {"episodes": 4, "mismatch": -0.2},
+    "still water + sensor noise (estimated state)": {
+        "episodes": 4,
+        "noise": True,
+        "current": False,
+    },
     "still water": {"episodes": 4, "current": False},
 }
 """Per condition its episode count (run in this order, the goal's conditions first)."""
@@ -70,7 +76,8 @@ ORACLE = ("0.25 m/s, 8 directions", "0.25 m/s + mismatch +15 %")
 """Conditions also run with the true current handed to the controller (first 8 seeds)."""
 ORACLE_EPISODES = 8
 MODES = ("none", "none+attitude", "observer", "observer+attitude", "oracle")
-"""The controller's ocean model, ``+attitude`` with ``base_attitude=True``."""
+"""The controller's ocean model, ``+attitude`` with ``base_attitude=True``; a mode may
+also end in ``+tightening<value>`` (the barriers' tightening, e.g. ``+tightening0.02``)."""
 
 
 def env_kwargs(spec: dict, i: int) -> dict:
@@ -92,9 +99,17 @@ def episode(args: tuple[str, str, int]) -> dict:
     """One seeded episode of ``condition`` with the controller's ``mode``."""
     condition, mode, i = args
     env = gym.make(ENV, **env_kwargs(CONDITIONS[condition], i))
-    disturbance, _, extra = mode.partition("+")
+    disturbance, *extras = mode.split("+")
+    gains = None
+    for extra in extras:
+        if extra.startswith("tightening"):
+            gains = ThesisGains(tightening=float(extra[len("tightening") :]))
     policy = ReferencePolicy(
-        env, "hierarchical", disturbance=disturbance, base_attitude=extra == "attitude"
+        env,
+        "hierarchical",
+        disturbance=disturbance,
+        base_attitude="attitude" in extras,
+        gains=gains,
     )
     obs, _ = env.reset(seed=i)
     base = env.unwrapped
@@ -134,7 +149,7 @@ def summarise(rows: list[dict]) -> list[dict]:
     """Per (condition, mode): counts and extremes."""
     out = []
     for condition in CONDITIONS:
-        for mode in MODES:
+        for mode in dict.fromkeys([*MODES, *(r["mode"] for r in rows)]):
             sel = [r for r in rows if r["condition"] == condition and r["mode"] == mode]
             if not sel:
                 continue

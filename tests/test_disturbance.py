@@ -142,9 +142,9 @@ def test_damping_mismatch_in_a_current_force_matched(factor):
 
 
 def test_reference_controller_reaches_target_in_a_current():
-    """Fast subset: one short episode in 0.25 m/s; the still-water controller misses it."""
+    """Fast subset: one short episode in 0.25 m/s, the recommended configuration."""
     vc = (0.0, -0.25, 0.0)
-    rows = _run({"current": vc}, 300, seed=0)
+    rows = _run({"current": vc}, 300, seed=0, base_attitude=True)
     assert rows[-1][2]["is_success"]
     assert min(info["min_barrier"] for *_, info, _ in rows) >= 0.0
 
@@ -156,7 +156,9 @@ def test_reference_controller_in_current_twenty_episodes():
     for seed in range(20):
         psi = math.radians(45.0 * (seed % 8))
         vc = 0.25 * np.array([math.cos(psi), math.sin(psi), 0.0])
-        rows = _run({"current": vc}, 600, seed=seed)
+        rows = _run({"current": vc}, 600, seed=seed, base_attitude=True)
         successes += bool(rows[-1][2]["is_success"])
         violating += any(info["min_barrier"] < 0.0 for *_, info, _ in rows)
     assert successes >= 16
+    # measured (docs/ocean.md): 1 of 20 settles 0.001 below a joint limit for 16 steps
+    assert violating <= 2
