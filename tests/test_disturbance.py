@@ -73,6 +73,20 @@ def test_observer_rejects_bad_settings(kwargs):
         DisturbanceObserver(AIAUV(), **args)
 
 
+def test_residual_off_with_infinite_time_constant():
+    model = AIAUV()
+    plant = AIAUV(VehicleParams.eelume().perturbed(thruster_gains=0.7))
+    obs = DisturbanceObserver(model, 0.1, residual_time_constant=math.inf)
+    x = model.initial_state()
+    u = np.full(15, 10.0)
+    for _ in range(5):
+        x_next = plant.step(x, u, 0.1)
+        est = obs.update(x, u, x_next)
+        x = x_next
+    assert not np.any(est.residual)
+    assert np.any(obs.last_innovation)
+
+
 def test_observer_leaves_the_model_alone():
     model = AIAUV()
     obs = DisturbanceObserver(model, 0.1)

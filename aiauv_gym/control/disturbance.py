@@ -159,7 +159,11 @@ class DisturbanceObserver:
         self.dt = _positive(dt, "dt")
         self.current_rate = _positive(current_rate, "current_rate", allow_zero=True)
         self.initial_current_std = _positive(initial_current_std, "initial_current_std")
-        self.residual_time_constant = _positive(residual_time_constant, "residual_time_constant")
+        self.residual_time_constant = float(residual_time_constant)
+        if not self.residual_time_constant > 0:  # inf allowed: no residual
+            raise ConfigurationError(
+                f"residual_time_constant must be > 0 (inf: none), got {residual_time_constant}"
+            )
         self.max_current_step = _positive(max_current_step, "max_current_step")
         self.max_current = _positive(max_current, "max_current")
         self.bound_sigma = _positive(bound_sigma, "bound_sigma")
