@@ -13,6 +13,11 @@ from aiauv_gym.control.controller import (
     n_task_controller,
     thesis_tasks,
 )
+from aiauv_gym.control.disturbance import (
+    DisturbanceEstimate,
+    DisturbanceObserver,
+    disturbed_context,
+)
 from aiauv_gym.control.hierarchy import (
     BarrierRow,
     CLFRow,
@@ -30,6 +35,8 @@ __all__ = [
     "CLFECBFController",
     "CLFRow",
     "ControlStep",
+    "DisturbanceEstimate",
+    "DisturbanceObserver",
     "HardBarrierLevel",
     "HierarchicalQP",
     "HierarchyResult",
@@ -39,6 +46,7 @@ __all__ = [
     "ThesisGains",
     "ThesisTasks",
     "ThirdOrderReference",
+    "disturbed_context",
     "hierarchical_controller",
     "n_task_controller",
     "thesis_tasks",
