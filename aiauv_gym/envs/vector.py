@@ -1,0 +1,628 @@
+"""A native batched vector env: N vehicles stepped in one compiled call.
+
+``gym.make_vec(env_id, num_envs=N, vectorization_mode="vector_entry_point", ...)`` (or
+:func:`make_vector_env`) returns an :class:`AIAUVVectorEnv`, a
+:class:`gymnasium.vector.VectorEnv` that steps all N vehicles with one
+``numba.prange`` kernel (action scaling, input and rate box, the RK4 substeps with
+each vehicle's plant and current) and a second (barriers, domain, termination,
+reward terms, observation), instead of N Python ``step`` calls.
+
+Bit for bit: vehicle i reset with seed ``s + i`` follows the single env
+``gym.make(env_id, **kwargs)`` reset with that seed, under the same actions:
+states, observations, rewards, terminations, truncations and infos (cost, barriers,
+reward terms, ...) are equal (``tests/test_vector_env.py``), and the infos have the
+structure Gymnasium's ``SyncVectorEnv`` gives. How:
+
+* each vehicle keeps a real single env (no wrappers); resets are that env's own
+  ``reset`` (Python, rare), so every draw (start, target, obstacle, randomised
+  current, plant mismatch, noise level) comes from the single env's generators;
+* the step is the compiled kernels, which repeat the single env's floating-point
+  operations in its order with the same compiled model functions;
+* what is random per step stays with the single env's generators, in Python, per
+  vehicle and in the single env's order: the station-keeping kicks
+  (``env._disturb``), a Gauss-Markov current (``env.ocean.advance``) and the
+  observation noise (``env.ocean.sense``, ``perturb``). These cost some
+  microseconds per vehicle; still water, constant currents and a fixed or
+  randomised plant cost nothing extra.
+
+Supported: both ids, ``action_mode="inputs"`` and ``"input_rates"`` (the task modes
+solve a QP per vehicle per step and raise :class:`~aiauv_gym.errors.ConfigurationError`:
+use ``vectorization_mode="sync"`` or ``"async"`` for them), every other env argument
+but ``render_mode``, and Gymnasium's three autoreset modes. The time limit
+(``max_episode_steps``, 600 by default) and the ``EpisodeCost`` entries
+(``cumulative_cost``, ``episode_cost``) of the registered ids are built in.
+"""
+
+from __future__ import annotations
+
+import copy
+import importlib
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from aiauv_gym.envs import _vector_kernels as kern
+from aiauv_gym.errors import ConfigurationError, InputShapeError, NonFiniteError
+from aiauv_gym.model import dynamics as dyn
+from aiauv_gym.model import integrators as integ
+
+BATCHED_ACTION_MODES = ("inputs", "input_rates")
+"""Action modes the native vector env steps in its kernel."""
+
+_REACH_TERMS = ("position", "precision", "attitude", "progress", "effort", "rate", "success")
+_KEEP_TERMS = ("position", "precision", "attitude", "progress", "effort", "rate", "base", "success")
+
+
+def _entry_class(env_id: str) -> type:
+    from aiauv_gym.registration import ENV_IDS
+
+    if env_id not in ENV_IDS:
+        raise ConfigurationError(f"unknown env id {env_id!r}; the ids are {list(ENV_IDS)}")
+    module, name = ENV_IDS[env_id].split(":")
+    return getattr(importlib.import_module(module), name)
+
+
+class AIAUVVectorEnv(VectorEnv):
+    """N AIAUV vehicles of one env id, stepped together (see the module docstring).
+
+    Args:
+        env_id: ``"aiauv_gym/AIAUVReach-v1"`` or ``"aiauv_gym/AIAUVStationKeeping-v1"``.
+        num_envs: Number of vehicles N >= 1.
+        max_episode_steps: Truncation after this many steps (the registration's 600);
+            ``None`` or ``-1`` for none.
+        autoreset_mode: Gymnasium's :class:`~gymnasium.vector.AutoresetMode` (or its
+            value): ``"NextStep"`` (default), ``"SameStep"`` (``infos["final_obs"]``
+            and ``infos["final_info"]`` carry an ended episode's last step) or
+            ``"Disabled"`` (reset ended vehicles with ``options={"reset_mask": m}``).
+        **kwargs: The single env's arguments (``action_mode`` must be ``"inputs"`` or
+            ``"input_rates"``), the same for every vehicle.
+
+    Raises:
+        ConfigurationError: For a task action mode, a render mode, N < 1 or a bad
+            autoreset mode (and whatever the single env raises for its arguments).
+    """
+
+    metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(
+        self,
+        env_id: str,
+        num_envs: int = 1,
+        max_episode_steps: int | None = 600,
+        autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
+        **kwargs: Any,
+    ) -> None:
+        if int(num_envs) != num_envs or num_envs < 1:
+            raise ConfigurationError(f"num_envs must be an integer >= 1, got {num_envs}")
+        mode = kwargs.get("action_mode", "task")
+        if mode not in BATCHED_ACTION_MODES:
+            raise ConfigurationError(
+                f"the native vector env batches action_mode {BATCHED_ACTION_MODES}, got "
+                f"{mode!r} (the task modes solve a QP per vehicle: use "
+                "gym.make_vec(..., vectorization_mode='sync') or 'async' for them)"
+            )
+        if kwargs.get("render_mode") is not None:
+            raise ConfigurationError("the native vector env does not render; use 'sync'")
+        try:
+            self.autoreset_mode = AutoresetMode(autoreset_mode)
+        except ValueError as err:
+            raise ConfigurationError(
+                f"autoreset_mode must be one of {[m.value for m in AutoresetMode]}, "
+                f"got {autoreset_mode!r}"
+            ) from err
+        self.env_id = env_id
+        self.num_envs = int(num_envs)
+        self.max_episode_steps = None if max_episode_steps in (None, -1) else int(max_episode_steps)
+        cls = _entry_class(env_id)
+        self.envs = [cls(**copy.deepcopy(kwargs)) for _ in range(self.num_envs)]
+        env = self.envs[0]
+        self.metadata = {**self.metadata, "autoreset_mode": self.autoreset_mode}
+        self.render_mode = None
+        self.single_action_space = env.action_space
+        self.single_observation_space = env.observation_space
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self._station = hasattr(env, "kick_probability")
+        self._terms_names = _KEEP_TERMS if self._station else _REACH_TERMS
+        self._setup_constants(env)
+        self._allocate()
+
+    # ----------------------------------------------------------- set-up
+    def _setup_constants(self, env: Any) -> None:
+        model = env.model
+        self._mode = kern.MODE_INPUTS if env.action_mode == "inputs" else kern.MODE_INPUT_RATES
+        self._n_state = model.n_state
+        self._n_inputs = env.n_inputs
+        self._dt = env.dt
+        self._n_sub = model.substeps(env.dt)
+        self._method = integ.INTEGRATORS.index(model.integrator)
+        self._u_max = env.input_limit
+        self._du_max = env.du_max
+        self._pk = model._pk
+        self._offset = model._ee_offset
+        self._sigma_min = env.sigma_min
+        self._limits = np.ascontiguousarray(model.params.joint_limits, dtype=np.float64)
+        self._scale = np.ascontiguousarray(env._barrier_scale, dtype=np.float64)
+        self._obs_index = env._observation_index
+        self._low = env.observation_space.low
+        self._high = env.observation_space.high
+        self._barrier_names = list(env.barrier_names)
+        rate_scale = min(env.du_max, 2.0 * env.input_limit)
+        m = env.n_inputs
+        cfg = [
+            env.max_joint_angle,
+            env.max_speed,
+            env.max_distance,
+            float(env.terminate_on_violation),
+            env.w_position,
+            env.position_scale,
+            env.w_precision,
+            env.precision_scale,
+            env.w_attitude,
+            env.attitude_scale,
+            env.w_progress,
+            env.progress_scale,
+            env.progress_gamma,
+            env.attitude_weight,
+            env.w_effort,
+            m * env.input_limit**2,
+            env.w_rate,
+            m * rate_scale**2,
+            env.w_success,
+            env.success_tolerance,
+            env.attitude_tolerance,
+            float(self._station),
+            getattr(env, "w_base", 0.0),
+            getattr(env, "base_scale", 1.0),
+            getattr(env, "base_tolerance", 0.0),
+        ]
+        self._cfg = np.array(cfg, dtype=np.float64)
+        ocean = env.ocean
+        self._noisy = ocean.noisy
+        self._active = ocean.active
+        self._graded = env.cost_type == "graded"
+        # only station keeping disturbs (kicks drawn from env.np_random per step)
+        self._disturbs = self._station
+
+    def _allocate(self) -> None:
+        n, ns, m = self.num_envs, self._n_state, self._n_inputs
+        nb = len(self._barrier_names)
+        self._x = np.zeros((n, ns))
+        self._u_prev = np.zeros((n, m))
+        self._u = np.zeros((n, m))
+        self._u_cmd = np.zeros((n, m))
+        self._clipped = np.zeros(n, dtype=np.bool_)
+        self._status = np.zeros(n, dtype=np.int64)
+        self._centres = np.zeros((n, 3))
+        self._clearances = np.zeros(n)
+        self._p_d = np.zeros((n, 3))
+        self._q_d = np.zeros((n, 4))
+        self._start = np.zeros((n, 3))
+        self._phi = np.zeros(n)
+        self._h = np.zeros((n, nb))
+        self._pos_err = np.zeros((n, 3))
+        self._att_err = np.zeros((n, 3))
+        self._extra = np.zeros((n, 4))
+        self._terms = np.zeros((n, len(self._terms_names)))
+        self._reward = np.zeros(n)
+        self._flags = np.zeros((n, 3), dtype=np.bool_)
+        self._base_err = np.zeros(n)
+        n_full = sum(self.envs[0]._full_structure.values())
+        self._obs64 = np.zeros((n, n_full))
+        self._obs = np.zeros((n, *self.single_observation_space.shape), dtype=np.float32)
+        self._elapsed = np.zeros(n, dtype=np.int64)
+        self._cum_cost = np.zeros(n)
+        self._needs_reset = np.zeros(n, dtype=np.bool_)
+        ws = dyn.make_workspace(self._pk)
+        self._work = tuple(np.ascontiguousarray(np.stack([w] * n)) for w in ws)
+        self._plant = tuple(np.ascontiguousarray(np.stack([p] * n)) for p in self._pk)
+        self._current_fixed = np.ones(n, dtype=np.bool_)
+
+    # ------------------------------------------------------------ views
+    @property
+    def state(self) -> np.ndarray:
+        """Every vehicle's state x (layout of :mod:`aiauv_gym.model.vehicle`). Shape (N, 29)."""
+        return self._x.copy()
+
+    @property
+    def last_input(self) -> np.ndarray:
+        """Every vehicle's input of its previous step [N, N m]. Shape (N, 15)."""
+        return self._u_prev.copy()
+
+    @property
+    def barrier_names(self) -> list[str]:
+        """Names of the barrier values, in the order of ``infos["barriers"]``."""
+        return list(self._barrier_names)
+
+    @property
+    def np_random_seed(self) -> tuple[int, ...]:
+        """The seeds of the vehicles' generators (as ``SyncVectorEnv``)."""
+        return tuple(env.np_random_seed for env in self.envs)
+
+    # ------------------------------------------------------------ reset
+    def _reset_one(self, i: int, seed: int | None, options: dict | None) -> tuple:
+        env = self.envs[i]
+        obs, info = env.reset(seed=seed, options=None if options is None else dict(options))
+        self._x[i] = env._x
+        self._u_prev[i] = env._u_prev
+        centre, radius = env._obstacles[0]
+        self._centres[i] = centre
+        self._clearances[i] = radius + env.obstacle_margin
+        self._p_d[i] = env._target.position
+        self._q_d[i] = env._target.quaternion
+        self._start[i] = env._start_position
+        self._phi[i] = env._phi
+        plant = env.ocean.plant
+        for dst, src in zip(self._plant, plant._pk, strict=True):
+            dst[i] = src
+        current = env.ocean._current
+        self._current_fixed[i] = current is None or type(current).__name__ == "ConstantCurrent"
+        self._elapsed[i] = 0
+        self._cum_cost[i] = 0.0
+        self._needs_reset[i] = False
+        self._obs[i] = obs
+        return obs, info
+
+    def reset(
+        self,
+        *,
+        seed: int | Sequence[int | None] | None = None,
+        options: dict[str, Any] | None = None,
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset vehicles: all, or those of ``options["reset_mask"]`` (bool (N,)).
+
+        Args:
+            seed: ``None``, an int ``s`` (vehicle i gets ``s + i``) or one seed per
+                vehicle.
+            options: The single env's reset options (the same for every vehicle),
+                plus Gymnasium's ``"reset_mask"``.
+
+        Returns:
+            ``(observations, infos)`` in ``SyncVectorEnv``'s format.
+        """
+        n = self.num_envs
+        if seed is None:
+            seeds: list[int | None] = [None] * n
+        elif isinstance(seed, int | np.integer):
+            seeds = [int(seed) + i for i in range(n)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != n:
+                raise ConfigurationError(f"need {n} seeds, got {len(seeds)}")
+        options = None if options is None else dict(options)
+        mask = np.ones(n, dtype=np.bool_)
+        if options is not None and "reset_mask" in options:
+            mask = np.asarray(options.pop("reset_mask"))
+            if mask.shape != (n,) or mask.dtype != np.bool_ or not mask.any():
+                raise ConfigurationError(
+                    f"options['reset_mask'] must be a bool array of shape ({n},) with a True"
+                )
+        infos: dict[str, Any] = {}
+        for i in np.flatnonzero(mask):
+            _, info = self._reset_one(int(i), seeds[i], options)
+            infos = self._add_info(infos, info, int(i))
+        return self._obs.copy(), infos
+
+    # ------------------------------------------------------------- step
+    def step(
+        self, actions: Any
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """Step every vehicle (see the module docstring for the autoreset modes)."""
+        n = self.num_envs
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape != (n, self._n_inputs):
+            raise InputShapeError(f"actions must have shape ({n}, {self._n_inputs}), got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise NonFiniteError("actions contain NaN or infinite entries")
+        a = np.ascontiguousarray(a)
+        resetting = (
+            self._needs_reset.copy() if self.autoreset_mode == AutoresetMode.NEXT_STEP else None
+        )
+        if self.autoreset_mode == AutoresetMode.DISABLED and self._needs_reset.any():
+            raise ConfigurationError(
+                "autoreset_mode DISABLED: reset the ended vehicles "
+                "(options={'reset_mask': ...}) before stepping them"
+            )
+        skip = resetting if resetting is not None else np.zeros(n, dtype=np.bool_)
+        self._physics(a, skip)
+        infos = self._step_infos(stepped=None if resetting is None else ~resetting)
+        rewards = self._reward.copy()
+        terminated = self._flags[:, 0].copy()
+        self._elapsed += 1
+        if self.max_episode_steps is not None:
+            truncated = self._elapsed >= self.max_episode_steps
+        else:
+            truncated = np.zeros(n, dtype=np.bool_)
+        self._episode_cost_infos(infos, terminated | truncated)
+        obs = self._obs
+        obs[:] = self._observation()
+        done = terminated | truncated
+        if resetting is not None and resetting.any():
+            rewards[resetting] = 0.0
+            terminated[resetting] = False
+            truncated[resetting] = False
+            done[resetting] = False
+            for i in np.flatnonzero(resetting):
+                _, info = self._reset_one(int(i), None, None)
+                _overwrite(infos, info, int(i), n)
+            _prune(infos)
+        if self.autoreset_mode == AutoresetMode.SAME_STEP and done.any():
+            final_obs = np.full(n, None, dtype=object)
+            for i in np.flatnonzero(done):
+                final_obs[i] = obs[i].copy()
+            infos["final_obs"] = final_obs
+            infos["_final_obs"] = done.copy()
+            infos["final_info"] = _masked(infos, done)
+            infos["_final_info"] = done.copy()
+            for i in np.flatnonzero(done):
+                _, info = self._reset_one(int(i), None, None)
+                _overwrite(infos, info, int(i), n, skip=("final_obs", "final_info"))
+            _prune(infos)
+        self._needs_reset = done.copy()
+        if self.autoreset_mode == AutoresetMode.SAME_STEP:
+            self._needs_reset[:] = False
+        return self._obs.copy(), rewards, terminated, truncated, infos
+
+    def _physics(self, a: np.ndarray, skip: np.ndarray) -> None:
+        """Kernels and the per-vehicle Python pieces (kicks, current, noise) of a step.
+
+        ``skip``: vehicles about to be reset instead (NEXT_STEP autoreset): the kernels
+        step them too (cheap; overwritten by the reset), but none of their generators
+        is drawn from.
+        """
+        x_before = self._x
+        x_in = x_before
+        if self._disturbs:
+            x_in = x_before.copy()
+            for i in np.flatnonzero(~skip):
+                x_in[i] = self.envs[i]._disturb(x_before[i])
+        x_new = np.empty_like(x_before)
+        kern.step_batch(
+            self._mode,
+            a,
+            x_before,
+            x_in,
+            self._u_prev,
+            self._u_max,
+            self._du_max,
+            self._dt,
+            self._n_sub,
+            self._method,
+            self._plant,
+            self._work,
+            x_new,
+            self._u,
+            self._u_cmd,
+            self._clipped,
+            self._status,
+        )
+        diverged = self._status == kern.STATUS_DIVERGED
+        for i in np.flatnonzero(self._status == kern.STATUS_FALLBACK):
+            diverged[i] = self._python_step(i, x_in[i], x_new)
+        u_before = self._u_prev
+        self._x = x_new
+        self._u_prev = self._u.copy()
+        x_obs = x_new
+        self._obs_noise = []
+        if self._noisy or not self._current_fixed.all():
+            x_obs = x_new.copy() if self._noisy else x_new
+            noise = []
+            python = ~skip if self._noisy else ~skip & ~self._current_fixed
+            for i in np.flatnonzero(python):
+                ocean = self.envs[i].ocean
+                if not self._current_fixed[i]:
+                    ocean.advance(self._dt)
+                    self._plant[dyn.CURRENT][i] = ocean.plant._pk[dyn.CURRENT]
+                if self._noisy:
+                    x_obs[i] = ocean.sense(x_new[i])
+                    obs_std = ocean._obs_std
+                    if obs_std is not None:
+                        noise.append((i, obs_std * ocean._rng.normal(size=obs_std.shape[0])))
+            self._obs_noise = noise
+        self._diverged = diverged
+        kern.measure_batch(
+            x_new,
+            x_obs,
+            not self._noisy,
+            self._pk,
+            self._offset,
+            self._centres,
+            self._clearances,
+            self._sigma_min,
+            self._limits,
+            self._q_d,
+            self._p_d,
+            self._start,
+            self._u_prev,
+            u_before,
+            self._u_max,
+            self._scale,
+            diverged,
+            self._cfg,
+            self._phi,
+            self._h,
+            self._extra,
+            self._pos_err,
+            self._att_err,
+            self._terms,
+            self._reward,
+            self._flags,
+            self._base_err,
+            self._obs64,
+        )
+
+    def _python_step(self, i: int, x_in: np.ndarray, x_new: np.ndarray) -> bool:
+        """The model's own step for a vehicle whose kernel step hit a failed Cholesky."""
+        pk = tuple(p[i] for p in self._plant)
+        try:
+            out = integ.integrate(x_in, self._u[i], self._dt, self._n_sub, self._method, pk)
+        except np.linalg.LinAlgError:
+            return True
+        if not np.all(np.isfinite(out)):
+            return True
+        x_new[i] = out
+        return False
+
+    def _observation(self) -> np.ndarray:
+        obs = self._obs64
+        if self._noisy:
+            obs = obs.copy()
+            for i, noise in self._obs_noise:
+                obs[i] = obs[i] + noise
+        if self._obs_index is not None:
+            obs = obs[:, self._obs_index]
+        obs = obs.astype(np.float32)
+        return np.minimum(np.maximum(obs, self._low), self._high)
+
+    # ------------------------------------------------------------ infos
+    def _step_infos(self, stepped: np.ndarray | None) -> dict[str, Any]:
+        """The step infos of every vehicle as ``SyncVectorEnv`` batches them."""
+        n = self.num_envs
+        ones = np.ones(n, dtype=np.bool_) if stepped is None else stepped.copy()
+        h_min = self._extra[:, 0].copy()
+        violation = self._extra[:, 1].copy()
+        if self._graded:
+            cost = violation.copy()
+        else:
+            cost = (h_min < 0.0).astype(np.float64)
+        barriers: dict[str, Any] = {}
+        for k, name in enumerate(self._barrier_names):
+            barriers[name] = self._h[:, k].copy()
+            barriers["_" + name] = ones.copy()
+        info: dict[str, Any] = {
+            "cost": cost,
+            "violation": violation,
+            "barriers": barriers,
+            "min_barrier": h_min,
+            "ee_position_error": self._extra[:, 2].copy(),
+            "ee_attitude_error": self._extra[:, 3].copy(),
+            "is_success": self._flags[:, 2].copy(),
+        }
+        if self._active:
+            info["current"] = self._plant[dyn.CURRENT].copy()
+        terms = {}
+        for k, name in enumerate(self._terms_names):
+            info[f"reward_{name}"] = self._terms[:, k].copy()
+            terms[name] = self._terms[:, k].copy()
+            terms["_" + name] = ones.copy()
+        info["reward_terms"] = terms
+        info["commanded_input"] = self._u_cmd.copy()
+        info["applied_input"] = self._u_prev.copy()
+        info["input_clipped"] = self._clipped.copy()
+        info["out_of_domain"] = self._flags[:, 1].copy()
+        info["diverged"] = self._diverged.copy()
+        out: dict[str, Any] = {}
+        for key, value in info.items():
+            out[key] = value
+            out["_" + key] = ones.copy()
+        if stepped is not None and not stepped.all():
+            out = _masked(out, stepped)
+        return out
+
+    def _episode_cost_infos(self, infos: dict[str, Any], done: np.ndarray) -> None:
+        """``EpisodeCost``'s ``cumulative_cost`` and ``episode_cost`` entries."""
+        cost = np.where(infos["_cost"], infos["cost"], 0.0)
+        self._cum_cost += cost
+        mask = infos["_cost"].copy()
+        infos["cumulative_cost"] = np.where(mask, self._cum_cost, 0.0)
+        infos["_cumulative_cost"] = mask
+        end = done & mask
+        if end.any():
+            infos["episode_cost"] = np.where(end, self._cum_cost, 0.0)
+            infos["_episode_cost"] = end
+
+    def close_extras(self, **kwargs: Any) -> None:
+        """Close the single envs."""
+        for env in self.envs:
+            env.close()
+
+
+def _masked(infos: dict[str, Any], mask: np.ndarray) -> dict[str, Any]:
+    """``infos`` with every entry and mask kept only where ``mask`` (zeros elsewhere)."""
+    out: dict[str, Any] = {}
+    for key, value in infos.items():
+        if key.startswith("_"):
+            out[key] = value & mask
+        elif isinstance(value, dict):
+            out[key] = _masked(value, mask)
+        elif key in ("final_obs", "final_info"):
+            continue
+        else:
+            arr = np.array(value, copy=True)
+            arr[~mask] = 0
+            out[key] = arr
+    return out
+
+
+def _overwrite(
+    infos: dict[str, Any], info: dict[str, Any], i: int, n: int, skip: tuple = ()
+) -> None:
+    """Make entry ``i`` of the batched ``infos`` the single ``info`` (as ``_add_info``)."""
+    for key in list(infos):
+        if key.startswith("_") or key in skip:
+            continue
+        if key in info:
+            continue
+        value = infos[key]
+        if isinstance(value, dict):
+            _overwrite(value, {}, i, n)
+        else:
+            value[i] = 0
+        infos["_" + key][i] = False
+    for key, value in info.items():
+        if isinstance(value, dict):
+            sub = infos.setdefault(key, {})
+            _overwrite(sub, value, i, n)
+        else:
+            if key not in infos:
+                if type(value) in (int, float, bool) or isinstance(value, np.number):
+                    infos[key] = np.zeros(n, dtype=type(value))
+                elif isinstance(value, np.ndarray):
+                    infos[key] = np.zeros((n, *value.shape), dtype=value.dtype)
+                else:
+                    infos[key] = np.full(n, None, dtype=object)
+            infos[key][i] = value
+        mask = infos.setdefault("_" + key, np.zeros(n, dtype=np.bool_))
+        mask[i] = True
+
+
+def make_vector_env(env_id: str, num_envs: int = 1, **kwargs: Any) -> AIAUVVectorEnv:
+    """:class:`AIAUVVectorEnv` of ``env_id`` (what the ids' ``vector_entry_point`` makes).
+
+    Example:
+        >>> envs = make_vector_env("aiauv_gym/AIAUVReach-v1", 32, action_mode="inputs")
+        >>> obs, infos = envs.reset(seed=0)  # vehicle i: the single env's seed i
+    """
+    return AIAUVVectorEnv(env_id, num_envs, **kwargs)
+
+
+def reach_vector_env(num_envs: int = 1, **kwargs: Any) -> AIAUVVectorEnv:
+    """The ``vector_entry_point`` of ``aiauv_gym/AIAUVReach-v1``."""
+    return AIAUVVectorEnv("aiauv_gym/AIAUVReach-v1", num_envs, **kwargs)
+
+
+def station_keeping_vector_env(num_envs: int = 1, **kwargs: Any) -> AIAUVVectorEnv:
+    """The ``vector_entry_point`` of ``aiauv_gym/AIAUVStationKeeping-v1``."""
+    return AIAUVVectorEnv("aiauv_gym/AIAUVStationKeeping-v1", num_envs, **kwargs)
+
+
+__all__ = [
+    "BATCHED_ACTION_MODES",
+    "AIAUVVectorEnv",
+    "make_vector_env",
+    "reach_vector_env",
+    "station_keeping_vector_env",
+]
+
+
+def _prune(infos: dict[str, Any]) -> None:
+    """Drop the entries no vehicle has (all-False mask), as ``SyncVectorEnv`` never adds them."""
+    for key in [k for k in infos if not k.startswith("_")]:
+        value = infos[key]
+        if isinstance(value, dict):
+            _prune(value)
+        if not infos["_" + key].any():
+            del infos[key], infos["_" + key]
