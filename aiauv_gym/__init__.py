@@ -2,9 +2,9 @@
 
 from aiauv_gym.errors import AIAUVError
 from aiauv_gym.model import AIAUV, VehicleParams
-from aiauv_gym.registration import register_envs
+from aiauv_gym.registration import make_vec, register_envs
 
 register_envs()
 
 __version__ = "0.3.0"
-__all__ = ["AIAUV", "AIAUVError", "VehicleParams", "__version__"]
+__all__ = ["AIAUV", "AIAUVError", "VehicleParams", "__version__", "make_vec"]

@@ -289,7 +289,7 @@ def measure_one(x, pk, offset, centre, clearance, sigma_min, limits, q_d, p_d, h
 
 @njit(**_JIT)
 def observe_one(x, n_c, r_b, ee, h, pos_err, att_err, centre, start, u, u_max, scale, obs):
-    """The float64 observation of ``_observation_at`` (input action modes). Shape (70,)."""  # pragma: no cover
+    """The float64 observation of ``_observation_at`` (input action modes). Shape (70,)."""
     obs[0] = -r_b[2, 0]
     obs[1] = -r_b[2, 1]
     obs[2] = -r_b[2, 2]

@@ -353,9 +353,10 @@ class AIAUVVectorEnv(VectorEnv):
             final_obs = np.full(n, None, dtype=object)
             for i in np.flatnonzero(done):
                 final_obs[i] = obs[i].copy()
+            final_info = _masked(infos, done)
             infos["final_obs"] = final_obs
             infos["_final_obs"] = done.copy()
-            infos["final_info"] = _masked(infos, done)
+            infos["final_info"] = final_info
             infos["_final_info"] = done.copy()
             for i in np.flatnonzero(done):
                 _, info = self._reset_one(int(i), None, None)

@@ -1,0 +1,128 @@
+"""Env steps per second: one single env vs the native batched vector env.
+
+Run: ``python benchmarks/bench_vector.py [--sizes 1 8 32 128 512] [--threads 1 2]
+[--seconds 1.0] [--blocks 5] [--env-id ID]``.
+
+For each thread count a fresh process (``NUMBA_NUM_THREADS`` is read when numba
+starts) times, in interleaved blocks of about ``--seconds`` each, one single env
+(``gym.make(id, action_mode="inputs", max_episode_steps=200)``, reset when an
+episode ends) and the native vector env
+(``gym.make_vec``'s ``vector_entry_point``, :class:`aiauv_gym.envs.vector.AIAUVVectorEnv`)
+at every N, with uniform random inputs and episodes of 200 steps (NEXT_STEP
+autoreset, so the resets are timed too). Env steps per second are vehicle steps:
+N per batched call. Printed: the median block of each, and its ratio to the single
+env timed in the same process.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+
+def _median_rate(step_block, blocks: int, seconds: float) -> float:
+    rates = []
+    for _ in range(blocks):
+        rates.append(step_block(seconds))
+    return float(np.median(rates))
+
+
+def child(args: argparse.Namespace) -> None:
+    """Time every configuration in this process; print one JSON line."""
+    import gymnasium as gym
+
+    import aiauv_gym  # noqa: F401
+    from aiauv_gym.envs.vector import make_vector_env
+
+    kwargs = {"action_mode": "inputs"}
+    single = gym.make(args.env_id, max_episode_steps=200, **kwargs)
+    single.reset(seed=0)
+    rng = np.random.default_rng(0)
+
+    def single_block(seconds: float) -> float:
+        k, t0 = 0, time.perf_counter()
+        while True:
+            for _ in range(50):
+                _, _, term, trunc, _ = single.step(rng.uniform(-1, 1, 15).astype(np.float32))
+                if term or trunc:
+                    single.reset()
+            k += 50
+            dt = time.perf_counter() - t0
+            if dt >= seconds:
+                return k / dt
+
+    vecs = {}
+    for n in args.sizes:
+        env = make_vector_env(args.env_id, n, max_episode_steps=200, **kwargs)
+        env.reset(seed=0)
+        env.step(np.zeros((n, 15), dtype=np.float32))  # compile / warm up
+        vecs[n] = env
+
+    def vec_block(n: int, seconds: float) -> float:
+        env = vecs[n]
+        k, t0 = 0, time.perf_counter()
+        while True:
+            env.step(rng.uniform(-1, 1, (n, 15)).astype(np.float32))
+            k += n
+            dt = time.perf_counter() - t0
+            if dt >= seconds:
+                return k / dt
+
+    single_block(0.2)  # warm up
+    rates: dict[str, list[float]] = {"single": []}
+    for n in args.sizes:
+        rates[str(n)] = []
+    for _ in range(args.blocks):  # interleaved: a slow phase hits every configuration
+        rates["single"].append(single_block(args.seconds))
+        for n in args.sizes:
+            rates[str(n)].append(vec_block(n, args.seconds))
+    print(json.dumps({k: float(np.median(v)) for k, v in rates.items()}))
+
+
+def main() -> None:
+    p = argparse.ArgumentParser()
+    p.add_argument("--sizes", type=int, nargs="+", default=[1, 8, 32, 128, 512])
+    p.add_argument("--threads", type=int, nargs="+", default=[1, 2])
+    p.add_argument("--seconds", type=float, default=1.0)
+    p.add_argument("--blocks", type=int, default=5)
+    p.add_argument("--env-id", default="aiauv_gym/AIAUVReach-v1")
+    p.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
+    args = p.parse_args()
+    if args.child:
+        child(args)
+        return
+    print(f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, {args.env_id}")
+    results = {}
+    for threads in args.threads:
+        cmd = [sys.executable, __file__, "--child", "--env-id", args.env_id]
+        cmd += ["--sizes", *map(str, args.sizes), "--seconds", str(args.seconds)]
+        cmd += ["--blocks", str(args.blocks)]
+        env = {**os.environ, "NUMBA_NUM_THREADS": str(threads)}
+        out = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True)
+        results[threads] = json.loads(out.stdout.strip().splitlines()[-1])
+    head = "| configuration | " + " | ".join(f"{t} thread(s) [steps/s]" for t in args.threads)
+    head += " | " + " | ".join(f"ratio to single, {t} thr." for t in args.threads) + " |"
+    print(head)
+    print("|" + "---|" * (1 + 2 * len(args.threads)))
+    for key in ["single", *map(str, args.sizes)]:
+        name = "single env (gym.make)" if key == "single" else f"native vector env, N = {key}"
+        vals = [results[t][key] for t in args.threads]
+        ratios = [results[t][key] / results[t]["single"] for t in args.threads]
+        print(
+            f"| {name} | "
+            + " | ".join(f"{v:.0f}" for v in vals)
+            + " | "
+            + " | ".join(f"{r:.2f}" for r in ratios)
+            + " |"
+        )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,153 @@
+"""The native batched vector env against Gymnasium's SyncVectorEnv of single envs.
+
+Reference path: ``gym.make_vec(id, vectorization_mode="sync")`` steps N real single
+envs (``gym.make``, time limit and episode cost included) seeded ``s + i``; the
+native env must give the same observations, rewards, terminations, truncations,
+states and infos, bit for bit (``np.array_equal``), across autoresets.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode
+
+import aiauv_gym  # noqa: F401  (registers the ids)
+from aiauv_gym.envs import _vector_kernels as kern
+from aiauv_gym.envs.vector import AIAUVVectorEnv, make_vector_env
+from aiauv_gym.errors import ConfigurationError, InputShapeError, NonFiniteError
+
+REACH = "aiauv_gym/AIAUVReach-v1"
+KEEP = "aiauv_gym/AIAUVStationKeeping-v1"
+
+
+def _assert_infos_equal(a: dict, b: dict, where: str) -> None:
+    assert set(a) == set(b), f"{where}: keys differ: {set(a) ^ set(b)}"
+    for key, ref in b.items():
+        got = a[key]
+        if isinstance(ref, dict):
+            _assert_infos_equal(got, ref, f"{where}/{key}")
+        elif key == "final_obs":
+            for g, r in zip(got, ref, strict=True):
+                assert (g is None and r is None) or np.array_equal(g, r), f"{where}/final_obs"
+        else:
+            assert got.dtype == ref.dtype, f"{where}/{key}: dtype {got.dtype} != {ref.dtype}"
+            assert np.array_equal(got, ref), f"{where}/{key}: {got} != {ref}"
+
+
+def _compare(env_id, kwargs, n=3, steps=40, limit=12, mode=AutoresetMode.NEXT_STEP, seed=5):
+    """Step both vector envs with the same random actions; assert every output equal."""
+    native = make_vector_env(env_id, n, max_episode_steps=limit, autoreset_mode=mode, **kwargs)
+    sync = gym.make_vec(
+        env_id,
+        num_envs=n,
+        vectorization_mode="sync",
+        vector_kwargs={"autoreset_mode": mode},
+        max_episode_steps=limit,
+        **kwargs,
+    )
+    assert native.single_observation_space == sync.single_observation_space
+    assert native.single_action_space == sync.single_action_space
+    assert native.action_space == sync.action_space
+    assert native.observation_space == sync.observation_space
+    obs_a, info_a = native.reset(seed=seed)
+    obs_b, info_b = sync.reset(seed=seed)
+    assert np.array_equal(obs_a, obs_b)
+    _assert_infos_equal(info_a, info_b, "reset")
+    rng = np.random.default_rng(seed)
+    ends = 0
+    for k in range(steps):
+        actions = rng.uniform(-1.0, 1.0, native.action_space.shape).astype(np.float32)
+        out_a = native.step(actions)
+        out_b = sync.step(actions)
+        for name, got, ref in zip(("obs", "reward", "term", "trunc"), out_a, out_b, strict=False):
+            assert got.dtype == ref.dtype and np.array_equal(got, ref), f"step {k}: {name}"
+        states = np.array([e.unwrapped.state for e in sync.envs])
+        assert np.array_equal(native.state, states), f"step {k}: state"
+        _assert_infos_equal(out_a[4], out_b[4], f"step {k}")
+        ends += int(np.sum(out_b[2] | out_b[3]))
+    native.close()
+    sync.close()
+    return ends
+
+
+@pytest.mark.parametrize("env_id", [REACH, KEEP])
+@pytest.mark.parametrize("action_mode", ["inputs", "input_rates"])
+def test_bit_for_bit_with_single_envs_across_autoreset(env_id, action_mode):
+    ends = _compare(env_id, {"action_mode": action_mode})
+    assert ends >= 3  # the run crossed autoresets (time limit 12, or leaving the domain)
+
+
+@pytest.mark.parametrize("mode", [AutoresetMode.SAME_STEP, AutoresetMode.NEXT_STEP])
+def test_autoreset_modes_with_terminations(mode):
+    # full-scale random inputs without a rate bound leave the valid domain quickly
+    kwargs = {"action_mode": "inputs", "rate_limit": float("inf"), "cost_type": "graded"}
+    ends = _compare(REACH, kwargs, steps=30, limit=25, mode=mode)
+    assert ends >= 3
+
+
+def test_ocean_randomisation_noise_and_kicks_per_vehicle():
+    # Gauss-Markov currents, plant mismatch and sensor noise drawn per vehicle from the
+    # single envs' generators; station-keeping kicks every step with probability 0.5
+    kwargs = {
+        "action_mode": "input_rates",
+        "randomization": "ocean",
+        "kick_probability": 0.5,
+        "observation_blocks": ["ee_position_error", "barrier_values", "previous_input"],
+        "terminate_on_violation": True,
+    }
+    _compare(KEEP, kwargs, n=3, steps=25, limit=10)
+
+
+def test_disabled_autoreset_with_reset_mask():
+    n, limit = 2, 4
+    native = make_vector_env(
+        REACH, n, action_mode="inputs", max_episode_steps=limit, autoreset_mode="Disabled"
+    )
+    sync = gym.make_vec(
+        REACH,
+        num_envs=n,
+        vectorization_mode="sync",
+        vector_kwargs={"autoreset_mode": AutoresetMode.DISABLED},
+        max_episode_steps=limit,
+        action_mode="inputs",
+    )
+    native.reset(seed=1)
+    sync.reset(seed=1)
+    actions = np.zeros((n, 15), dtype=np.float32)
+    for _ in range(limit):
+        a, b = native.step(actions), sync.step(actions)
+    assert np.all(a[3]) and np.all(b[3])
+    with pytest.raises(ConfigurationError):
+        native.step(actions)
+    mask = np.array([True, False])
+    obs_a, info_a = native.reset(options={"reset_mask": mask})
+    obs_b, info_b = sync.reset(options={"reset_mask": mask.copy()})
+    assert np.array_equal(obs_a, obs_b)
+    _assert_infos_equal(info_a, info_b, "masked reset")
+
+
+def test_make_vec_entry_point_and_errors():
+    with pytest.raises(ConfigurationError, match="task"):
+        AIAUVVectorEnv(REACH, 2)  # default action_mode "task" is not batched
+    with pytest.raises(ConfigurationError):
+        AIAUVVectorEnv(REACH, 0, action_mode="inputs")
+    env = make_vector_env(KEEP, 4, action_mode="inputs")
+    assert env.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
+    env.reset(seed=0)
+    assert env.state.shape == (4, 29)
+    with pytest.raises(InputShapeError):
+        env.step(np.zeros((3, 15)))
+    with pytest.raises(NonFiniteError):
+        env.step(np.full((4, 15), np.nan))
+
+
+def test_kernel_sums_match_numpy():
+    rng = np.random.default_rng(0)
+    for n in (1, 3, 7, 8, 15, 18, 29, 64):
+        for _ in range(200):
+            a = rng.normal(size=n) * 10.0 ** rng.integers(-3, 3)
+            assert kern.pairwise_sum(a) == np.sum(a)
+            if n < 16:
+                assert kern.dot_seq(a, a) == float(a @ a)
