@@ -1,0 +1,116 @@
+"""Cold start: seconds from import to the first step, and which kernels take them.
+
+Run: ``python benchmarks/cold_start.py [--env-kwargs '{"action_mode": "inputs"}']
+[--vector N]``. By default it runs itself in a child process with
+``NUMBA_CACHE_DIR`` set to a fresh empty folder (so every kernel compiles; the
+package's own cache is not touched) and prints the wall time of each phase
+(``import aiauv_gym``, ``gym.make``, ``reset``, the first ``step``) and the numba
+compile time per function (numba's ``numba:compile`` events; self time: the
+nested compiles a function triggers are counted where they happen), longest
+first. ``--warm`` uses the normal cache instead (after a cold run: the cache-load
+time).
+``--vector N`` times ``aiauv_gym.make_vec`` of the native vector env instead.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+
+def child(args: argparse.Namespace) -> None:
+    """The timed run (in the child process)."""
+    t0 = time.perf_counter()
+    from numba.core import event
+
+    records: list[tuple[str, float]] = []
+
+    class Listener(event.Listener):
+        """Self time of each compile (the nested compiles it triggers subtracted)."""
+
+        def __init__(self) -> None:
+            self.stack: list[list[float]] = []
+
+        def on_start(self, ev: event.Event) -> None:
+            self.stack.append([time.perf_counter(), 0.0])
+
+        def on_end(self, ev: event.Event) -> None:
+            start, nested = self.stack.pop()
+            total = time.perf_counter() - start
+            if self.stack:
+                self.stack[-1][1] += total
+            disp = ev.data["dispatcher"]
+            name = f"{disp.py_func.__module__}.{disp.py_func.__qualname__}"
+            records.append((name, total - nested))
+
+    event.register("numba:compile", Listener())
+    phases = {}
+    import gymnasium as gym
+    import numpy as np
+
+    import aiauv_gym
+
+    phases["import aiauv_gym"] = time.perf_counter() - t0
+    kwargs = json.loads(args.env_kwargs)
+    t = time.perf_counter()
+    if args.vector:
+        env = aiauv_gym.make_vec(args.env_id, args.vector, **kwargs)
+        phases["make_vec"] = time.perf_counter() - t
+        t = time.perf_counter()
+        env.reset(seed=0)
+        phases["reset"] = time.perf_counter() - t
+        t = time.perf_counter()
+        env.step(np.zeros(env.action_space.shape, dtype=np.float32))
+    else:
+        env = gym.make(args.env_id, **kwargs)
+        phases["gym.make"] = time.perf_counter() - t
+        t = time.perf_counter()
+        env.reset(seed=0)
+        phases["reset"] = time.perf_counter() - t
+        t = time.perf_counter()
+        env.step(np.zeros(env.action_space.shape, dtype=np.float32))
+    phases["first step"] = time.perf_counter() - t
+    phases["total"] = time.perf_counter() - t0
+    totals: dict[str, float] = {}
+    for name, sec in records:
+        totals[name] = totals.get(name, 0.0) + sec
+    print(json.dumps({"phases": phases, "compile": totals}))
+
+
+def main() -> None:
+    p = argparse.ArgumentParser()
+    p.add_argument("--env-id", default="aiauv_gym/AIAUVReach-v1")
+    p.add_argument("--env-kwargs", default="{}")
+    p.add_argument("--vector", type=int, default=0)
+    p.add_argument("--warm", action="store_true")
+    p.add_argument("--top", type=int, default=15)
+    p.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
+    args = p.parse_args()
+    if args.child:
+        child(args)
+        return
+    cmd = [sys.executable, __file__, "--child", "--env-id", args.env_id]
+    cmd += ["--env-kwargs", args.env_kwargs, "--vector", str(args.vector)]
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ)
+        if not args.warm:
+            env["NUMBA_CACHE_DIR"] = cache
+        out = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True)
+    res = json.loads(out.stdout.strip().splitlines()[-1])
+    print(f"{'warm' if args.warm else 'cold (empty NUMBA_CACHE_DIR)'} start, {args.env_id}")
+    for name, sec in res["phases"].items():
+        print(f"  {name:>18}: {sec:7.1f} s")
+    ranked = sorted(res["compile"].items(), key=lambda kv: -kv[1])
+    total = sum(res["compile"].values())
+    print(f"numba compile, self time per function: {total:.1f} s in all (top {args.top}):")
+    for name, sec in ranked[: args.top]:
+        print(f"  {sec:7.1f} s  {name}")
+
+
+if __name__ == "__main__":
+    main()
