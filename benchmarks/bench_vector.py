@@ -1,15 +1,18 @@
 """Env steps per second: one single env vs the native batched vector env.
 
 Run: ``python benchmarks/bench_vector.py [--sizes 1 8 32 128 512] [--threads 1 2]
-[--seconds 1.0] [--blocks 5] [--env-id ID]``.
+[--seconds 1.0] [--blocks 5] [--action-scale 0.1] [--env-id ID]``.
 
 For each thread count a fresh process (``NUMBA_NUM_THREADS`` is read when numba
 starts) times, in interleaved blocks of about ``--seconds`` each, one single env
 (``gym.make(id, action_mode="inputs", max_episode_steps=200)``, reset when an
 episode ends) and the native vector env
 (``gym.make_vec``'s ``vector_entry_point``, :class:`aiauv_gym.envs.vector.AIAUVVectorEnv`)
-at every N, with uniform random inputs and episodes of 200 steps (NEXT_STEP
-autoreset, so the resets are timed too). Env steps per second are vehicle steps:
+at every N, with uniform random inputs in +-``action-scale`` of the full scale
+(the default 0.1 keeps most episodes inside the valid domain for their 200 steps;
+full-scale random inputs end them within about 10 steps, and then the Python
+resets dominate both) and episodes of at most 200 steps (NEXT_STEP autoreset, so
+the resets are timed too). Env steps per second are vehicle steps:
 N per batched call. Printed: the median block of each, and its ratio to the single
 env timed in the same process.
 """
@@ -45,12 +48,17 @@ def child(args: argparse.Namespace) -> None:
     single = gym.make(args.env_id, max_episode_steps=200, **kwargs)
     single.reset(seed=0)
     rng = np.random.default_rng(0)
+    scale = np.float32(args.action_scale)
+    import numba
+
+    layer = None
 
     def single_block(seconds: float) -> float:
         k, t0 = 0, time.perf_counter()
         while True:
             for _ in range(50):
-                _, _, term, trunc, _ = single.step(rng.uniform(-1, 1, 15).astype(np.float32))
+                action = scale * rng.uniform(-1, 1, 15).astype(np.float32)
+                _, _, term, trunc, _ = single.step(action)
                 if term or trunc:
                     single.reset()
             k += 50
@@ -69,7 +77,7 @@ def child(args: argparse.Namespace) -> None:
         env = vecs[n]
         k, t0 = 0, time.perf_counter()
         while True:
-            env.step(rng.uniform(-1, 1, (n, 15)).astype(np.float32))
+            env.step(scale * rng.uniform(-1, 1, (n, 15)).astype(np.float32))
             k += n
             dt = time.perf_counter() - t0
             if dt >= seconds:
@@ -83,7 +91,14 @@ def child(args: argparse.Namespace) -> None:
         rates["single"].append(single_block(args.seconds))
         for n in args.sizes:
             rates[str(n)].append(vec_block(n, args.seconds))
-    print(json.dumps({k: float(np.median(v)) for k, v in rates.items()}))
+    out = {k: float(np.median(v)) for k, v in rates.items()}
+    try:
+        layer = numba.threading_layer()
+    except ValueError:
+        layer = "none"
+    out["layer"] = layer
+    out["threads"] = numba.get_num_threads()
+    print(json.dumps(out))
 
 
 def main() -> None:
@@ -92,6 +107,7 @@ def main() -> None:
     p.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     p.add_argument("--seconds", type=float, default=1.0)
     p.add_argument("--blocks", type=int, default=5)
+    p.add_argument("--action-scale", type=float, default=0.1)
     p.add_argument("--env-id", default="aiauv_gym/AIAUVReach-v1")
     p.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = p.parse_args()
@@ -103,10 +119,13 @@ def main() -> None:
     for threads in args.threads:
         cmd = [sys.executable, __file__, "--child", "--env-id", args.env_id]
         cmd += ["--sizes", *map(str, args.sizes), "--seconds", str(args.seconds)]
-        cmd += ["--blocks", str(args.blocks)]
+        cmd += ["--blocks", str(args.blocks), "--action-scale", str(args.action_scale)]
         env = {**os.environ, "NUMBA_NUM_THREADS": str(threads)}
         out = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True)
         results[threads] = json.loads(out.stdout.strip().splitlines()[-1])
+    for t in args.threads:
+        res = results[t]
+        print(f"NUMBA_NUM_THREADS={t}: {res['threads']} thread(s), layer {res['layer']}")
     head = "| configuration | " + " | ".join(f"{t} thread(s) [steps/s]" for t in args.threads)
     head += " | " + " | ".join(f"ratio to single, {t} thr." for t in args.threads) + " |"
     print(head)

@@ -345,23 +345,25 @@ class AIAUVVectorEnv(VectorEnv):
             terminated[resetting] = False
             truncated[resetting] = False
             done[resetting] = False
+            infos = _masked(infos, ~resetting)
             for i in np.flatnonzero(resetting):
                 _, info = self._reset_one(int(i), None, None)
-                _overwrite(infos, info, int(i), n)
+                infos = self._add_info(infos, info, int(i))
             _prune(infos)
         if self.autoreset_mode == AutoresetMode.SAME_STEP and done.any():
             final_obs = np.full(n, None, dtype=object)
             for i in np.flatnonzero(done):
                 final_obs[i] = obs[i].copy()
             final_info = _masked(infos, done)
+            infos = _masked(infos, ~done)
+            for i in np.flatnonzero(done):
+                _, info = self._reset_one(int(i), None, None)
+                infos = self._add_info(infos, info, int(i))
+            _prune(infos)
             infos["final_obs"] = final_obs
             infos["_final_obs"] = done.copy()
             infos["final_info"] = final_info
             infos["_final_info"] = done.copy()
-            for i in np.flatnonzero(done):
-                _, info = self._reset_one(int(i), None, None)
-                _overwrite(infos, info, int(i), n, skip=("final_obs", "final_info"))
-            _prune(infos)
         self._needs_reset = done.copy()
         if self.autoreset_mode == AutoresetMode.SAME_STEP:
             self._needs_reset[:] = False
@@ -556,38 +558,6 @@ def _masked(infos: dict[str, Any], mask: np.ndarray) -> dict[str, Any]:
             arr[~mask] = 0
             out[key] = arr
     return out
-
-
-def _overwrite(
-    infos: dict[str, Any], info: dict[str, Any], i: int, n: int, skip: tuple = ()
-) -> None:
-    """Make entry ``i`` of the batched ``infos`` the single ``info`` (as ``_add_info``)."""
-    for key in list(infos):
-        if key.startswith("_") or key in skip:
-            continue
-        if key in info:
-            continue
-        value = infos[key]
-        if isinstance(value, dict):
-            _overwrite(value, {}, i, n)
-        else:
-            value[i] = 0
-        infos["_" + key][i] = False
-    for key, value in info.items():
-        if isinstance(value, dict):
-            sub = infos.setdefault(key, {})
-            _overwrite(sub, value, i, n)
-        else:
-            if key not in infos:
-                if type(value) in (int, float, bool) or isinstance(value, np.number):
-                    infos[key] = np.zeros(n, dtype=type(value))
-                elif isinstance(value, np.ndarray):
-                    infos[key] = np.zeros((n, *value.shape), dtype=value.dtype)
-                else:
-                    infos[key] = np.full(n, None, dtype=object)
-            infos[key][i] = value
-        mask = infos.setdefault("_" + key, np.zeros(n, dtype=np.bool_))
-        mask[i] = True
 
 
 def make_vector_env(env_id: str, num_envs: int = 1, **kwargs: Any) -> AIAUVVectorEnv:
