@@ -31,12 +31,17 @@ use ``vectorization_mode="sync"`` or ``"async"`` for them), every other env argu
 but ``render_mode``, and Gymnasium's three autoreset modes. The time limit
 (``max_episode_steps``, 600 by default) and the ``EpisodeCost`` entries
 (``cumulative_cost``, ``episode_cost``) of the registered ids are built in.
+
+Threads: ``NUMBA_NUM_THREADS`` (or ``numba.set_num_threads``) sets how many cores the
+kernels use. Importing this module sets ``OMP_WAIT_POLICY=PASSIVE`` unless it is set
+(spinning OpenMP threads slow everything down on shared cores).
 """
 
 from __future__ import annotations
 
 import copy
 import importlib
+import os
 from collections.abc import Sequence
 from typing import Any
 
@@ -48,6 +53,13 @@ from aiauv_gym.envs import _vector_kernels as kern
 from aiauv_gym.errors import ConfigurationError, InputShapeError, NonFiniteError
 from aiauv_gym.model import dynamics as dyn
 from aiauv_gym.model import integrators as integ
+
+# OpenMP threads that spin while waiting (GNU OpenMP's default) starve the others when
+# the cores are shared (a learner's torch threads, other processes): 2 threads on 2
+# busy cores stepped 8 vehicles 14x slower than 1 thread (docs/benchmarks.md).
+# Passive waiting, unless the user chose a policy; read when numba's OpenMP
+# threading layer starts, at the first batched step.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 BATCHED_ACTION_MODES = ("inputs", "input_rates")
 """Action modes the native vector env steps in its kernel."""
