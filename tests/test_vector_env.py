@@ -151,3 +151,15 @@ def test_kernel_sums_match_numpy():
             assert kern.pairwise_sum(a) == np.sum(a)
             if n < 16:
                 assert kern.dot_seq(a, a) == float(a @ a)
+
+
+def test_aiauv_make_vec_modes():
+    native = aiauv_gym.make_vec(REACH, 2, action_mode="inputs")
+    assert isinstance(native, AIAUVVectorEnv)
+    assert native.max_episode_steps == gym.spec(REACH).max_episode_steps
+    sync = aiauv_gym.make_vec(REACH, 2, vectorization_mode="sync", action_mode="inputs")
+    assert isinstance(sync, gym.vector.SyncVectorEnv)
+    # Gymnasium's own make_vec is unchanged: a SyncVectorEnv of gym.make envs
+    assert isinstance(gym.make_vec(REACH, num_envs=2), gym.vector.SyncVectorEnv)
+    with pytest.raises(ConfigurationError):
+        aiauv_gym.make_vec("aiauv_gym/Nope-v0", 2, action_mode="inputs")
