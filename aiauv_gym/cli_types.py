@@ -39,6 +39,24 @@ def nonnegative_float(text: str) -> float:
     return value
 
 
+def positive_float(text: str) -> float:
+    """A finite float > 0 (a duration, a scale)."""
+    value = finite_float(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
+    return value
+
+
+def env_id(text: str) -> str:
+    """A registered AIAUV env id (``aiauv_gym/AIAUVReach-v1``, ...)."""
+    from aiauv_gym.registration import ENV_IDS, register_envs
+
+    register_envs()
+    if text not in ENV_IDS:
+        raise argparse.ArgumentTypeError(f"unknown env id {text!r}; known: {sorted(ENV_IDS)}")
+    return text
+
+
 def finite_float(text: str) -> float:
     """A finite float (no NaN, no infinity)."""
     try:

@@ -29,6 +29,14 @@ import time
 
 import numpy as np
 
+from aiauv_gym.cli_types import (
+    DefaultsHelpFormatter,
+    env_id,
+    nonnegative_float,
+    positive_float,
+    positive_int,
+)
+
 
 def _median_rate(step_block, blocks: int, seconds: float) -> float:
     rates = []
@@ -102,13 +110,30 @@ def child(args: argparse.Namespace) -> None:
 
 
 def main() -> None:
-    p = argparse.ArgumentParser()
-    p.add_argument("--sizes", type=int, nargs="+", default=[1, 8, 32, 128, 512])
-    p.add_argument("--threads", type=int, nargs="+", default=[1, 2])
-    p.add_argument("--seconds", type=float, default=1.0)
-    p.add_argument("--blocks", type=int, default=5)
-    p.add_argument("--action-scale", type=float, default=0.1)
-    p.add_argument("--env-id", default="aiauv_gym/AIAUVReach-v1")
+    p = argparse.ArgumentParser(
+        description=__doc__.splitlines()[0], formatter_class=DefaultsHelpFormatter
+    )
+    p.add_argument(
+        "--sizes",
+        type=positive_int,
+        nargs="+",
+        default=[1, 8, 32, 128, 512],
+        help="numbers of vehicles N",
+    )
+    p.add_argument(
+        "--threads", type=positive_int, nargs="+", default=[1, 2], help="numba thread counts"
+    )
+    p.add_argument("--seconds", type=positive_float, default=1.0, help="timed seconds per block")
+    p.add_argument("--blocks", type=positive_int, default=5, help="interleaved blocks")
+    p.add_argument(
+        "--action-scale",
+        type=nonnegative_float,
+        default=0.1,
+        help="random actions uniform in +-this",
+    )
+    p.add_argument(
+        "--env-id", type=env_id, default="aiauv_gym/AIAUVReach-v1", help="registered env id"
+    )
     p.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.child:

@@ -22,6 +22,14 @@ import sys
 import tempfile
 import time
 
+from aiauv_gym.cli_types import (
+    DefaultsHelpFormatter,
+    env_id,
+    json_object,
+    nonnegative_int,
+    positive_int,
+)
+
 
 def child(args: argparse.Namespace) -> None:
     """The timed run (in the child process)."""
@@ -56,7 +64,7 @@ def child(args: argparse.Namespace) -> None:
     import aiauv_gym
 
     phases["import aiauv_gym"] = time.perf_counter() - t0
-    kwargs = json.loads(args.env_kwargs)
+    kwargs = args.env_kwargs
     t = time.perf_counter()
     if args.vector:
         env = aiauv_gym.make_vec(args.env_id, args.vector, **kwargs)
@@ -83,19 +91,28 @@ def child(args: argparse.Namespace) -> None:
 
 
 def main() -> None:
-    p = argparse.ArgumentParser()
-    p.add_argument("--env-id", default="aiauv_gym/AIAUVReach-v1")
-    p.add_argument("--env-kwargs", default="{}")
-    p.add_argument("--vector", type=int, default=0)
-    p.add_argument("--warm", action="store_true")
-    p.add_argument("--top", type=int, default=15)
+    p = argparse.ArgumentParser(
+        description=__doc__.splitlines()[0], formatter_class=DefaultsHelpFormatter
+    )
+    p.add_argument(
+        "--env-id", type=env_id, default="aiauv_gym/AIAUVReach-v1", help="registered env id"
+    )
+    p.add_argument("--env-kwargs", type=json_object, default={}, help="gym.make keywords, JSON")
+    p.add_argument(
+        "--vector",
+        type=nonnegative_int,
+        default=0,
+        help="N > 0: time the native vector env with N vehicles",
+    )
+    p.add_argument("--warm", action="store_true", help="keep the numba cache (warm start)")
+    p.add_argument("--top", type=positive_int, default=15, help="functions listed by compile time")
     p.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.child:
         child(args)
         return
     cmd = [sys.executable, __file__, "--child", "--env-id", args.env_id]
-    cmd += ["--env-kwargs", args.env_kwargs, "--vector", str(args.vector)]
+    cmd += ["--env-kwargs", json.dumps(args.env_kwargs), "--vector", str(args.vector)]
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ)
         if not args.warm:

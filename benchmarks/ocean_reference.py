@@ -32,6 +32,7 @@ import gymnasium as gym
 import numpy as np
 
 import aiauv_gym  # noqa: F401  (registers the ids)
+from aiauv_gym.cli_types import DefaultsHelpFormatter, positive_int
 from aiauv_gym.control import ThesisGains
 from aiauv_gym.envs.ocean import DEFAULT_SENSOR_NOISE
 from aiauv_gym.model import VehicleParams
@@ -205,13 +206,29 @@ def write_docs(text: str, path: Path) -> None:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--episodes", type=int, default=None, help="override every count")
-    parser.add_argument("--conditions", nargs="*", default=list(CONDITIONS))
-    parser.add_argument("--modes", nargs="*", default=["none", "observer"])
-    parser.add_argument("--no-oracle", action="store_true")
-    parser.add_argument("--workers", type=int, default=1)
-    parser.add_argument("--out", type=Path, default=Path("runs/ocean"))
+    parser = argparse.ArgumentParser(
+        description=__doc__.splitlines()[0], formatter_class=DefaultsHelpFormatter
+    )
+    parser.add_argument("--episodes", type=positive_int, default=None, help="override every count")
+    parser.add_argument(
+        "--conditions",
+        nargs="*",
+        choices=list(CONDITIONS),
+        default=list(CONDITIONS),
+        help="conditions to run",
+    )
+    parser.add_argument(
+        "--modes",
+        nargs="*",
+        choices=["none", "observer", "oracle"],
+        default=["none", "observer"],
+        help="disturbance modes of ReferencePolicy",
+    )
+    parser.add_argument(
+        "--no-oracle", action="store_true", help="skip the true-current (oracle) runs"
+    )
+    parser.add_argument("--workers", type=positive_int, default=1, help="worker processes")
+    parser.add_argument("--out", type=Path, default=Path("runs/ocean"), help="output folder")
     parser.add_argument("--docs", action="store_true", help="write the table into docs/ocean.md")
     parser.add_argument(
         "--resume",

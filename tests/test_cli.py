@@ -108,6 +108,9 @@ BENCHMARK_BAD_ARGS = {
     "profile_filter.py": ["--steps", "-1"],
     "bench_render.py": ["--frames", "0"],
     "bench_certificate_ab.py": ["--rounds", "0"],
+    "bench_vector.py": ["--sizes", "0"],
+    "cold_start.py": ["--env-id", "bogus"],
+    "ocean_reference.py": ["--workers", "0"],
 }
 
 
