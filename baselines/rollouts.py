@@ -49,7 +49,7 @@ def build_env(
     kwargs = dict(env_kwargs)
     if max_steps is not None:
         kwargs["max_episode_steps"] = max_steps
-    mode = kwargs.get("action_mode", _default_action_mode(env_id))
+    mode = kwargs.get("action_mode", default_action_mode(env_id))
     if mode in ("task", "task_rates"):
         kwargs["task_barriers"] = safe
         kwargs.setdefault("correction_penalty", correction_penalty)
@@ -75,7 +75,7 @@ def env_kwargs_error(env_id: str, env_kwargs: dict[str, Any]) -> str | None:
     return None
 
 
-def _default_action_mode(env_id: str) -> str:
+def default_action_mode(env_id: str) -> str:
     """The registered default of ``action_mode`` (AIAUVBaseEnv's, unless the spec sets it)."""
     spec_kwargs = gym.spec(env_id).kwargs
     if "action_mode" in spec_kwargs:

@@ -54,7 +54,7 @@ from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.monitor import Monitor
-from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor, VecNormalize
 from tqdm import tqdm
 
 from aiauv_gym.cli_types import (
@@ -68,7 +68,13 @@ from aiauv_gym.cli_types import (
 from aiauv_gym.errors import ConfigurationError
 from aiauv_gym.registration import ENV_IDS, register_envs
 from baselines.lagrangian import CostPenaltyVecEnv, LagrangeMultiplier, LagrangianCallback
-from baselines.rollouts import build_env, env_kwargs_error, evaluate_model, rollout
+from baselines.rollouts import (
+    build_env,
+    default_action_mode,
+    env_kwargs_error,
+    evaluate_model,
+    rollout,
+)
 
 register_envs()
 HYPERPARAMS = Path(__file__).resolve().parent / "hyperparams"
@@ -322,6 +328,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="training env steps (default: n_timesteps of the yml; --quick: 512)",
     )
     p.add_argument(
+        "--vec-env",
+        choices=VEC_ENVS,
+        default="auto",
+        help="how the training envs are stepped: 'native' (the batched aiauv_gym vector "
+        "env, one compiled call for all vehicles; input modes without the filter), "
+        "'subproc' (SubprocVecEnv of single envs), 'auto' (native where it can)",
+    )
+    p.add_argument(
         "--n-envs",
         type=positive_int,
         default=None,
@@ -433,11 +447,35 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     problem = env_kwargs_error(args.env_id, args.env_kwargs)
     if problem is not None:
         p.error(f"--env-kwargs {json.dumps(args.env_kwargs)}: {problem}")
+    if args.vec_env == "native" and not native_vec_env_possible(args):
+        p.error("--vec-env native: needs action_mode 'inputs' or 'input_rates' and --no-filter")
     return args
 
 
+VEC_ENVS = ("auto", "native", "subproc")
+NATIVE_MODES = ("inputs", "input_rates")
+
+
+def native_vec_env_possible(args: argparse.Namespace) -> bool:
+    """Whether the batched vector env can step this run: an input mode, no filter."""
+    mode = args.env_kwargs.get("action_mode", default_action_mode(args.env_id))
+    return mode in NATIVE_MODES and not args.filter
+
+
 def make_vec_env(args: argparse.Namespace, n_envs: int):
-    """``n_envs`` training envs (subprocesses when more than one), seeded from ``--seed``."""
+    """``n_envs`` training envs, seeded from ``--seed`` (env i from ``seed + i``).
+
+    The native batched vector env (:func:`aiauv_gym.sb3.make_sb3_vec_env`, under SB3's
+    ``VecMonitor``) where ``--vec-env`` allows it and the run can use it (see
+    :func:`native_vec_env_possible`); else subprocesses when more than one env.
+    """
+    if native_vec_env_possible(args) and args.vec_env != "subproc":
+        from aiauv_gym.sb3 import make_sb3_vec_env
+
+        kwargs = dict(args.env_kwargs)
+        if args.episode_steps is not None:
+            kwargs["max_episode_steps"] = args.episode_steps
+        return VecMonitor(make_sb3_vec_env(args.env_id, n_envs, seed=args.seed, **kwargs))
     thunks = [env_factory(args, args.filter) for _ in range(n_envs)]
     venv = SubprocVecEnv(thunks) if n_envs > 1 else DummyVecEnv(thunks)
     venv.seed(args.seed)
@@ -457,7 +495,7 @@ def main(argv: list[str] | None = None) -> Path:
     out = args.out or Path("runs") / (tag + ("_quick" if args.quick else ""))
     out.mkdir(parents=True, exist_ok=True)
 
-    venv = make_vec_env(args, n_envs)
+    venv = venv_raw = make_vec_env(args, n_envs)
     callbacks: list[BaseCallback] = [TrainingStats(out / "episodes.csv")]
     multiplier = None
     if args.algo == "ppo_lag":
@@ -513,6 +551,7 @@ def main(argv: list[str] | None = None) -> Path:
         "seed": args.seed,
         "timesteps": int(model.num_timesteps),
         "n_envs": n_envs,
+        "vec_env": "native" if isinstance(venv_raw, VecMonitor) else "subproc",
         "wall_time_s": round(train_time, 2),
         "steps_per_second": round(model.num_timesteps / train_time, 1),
         "training_episodes": stats.episodes,

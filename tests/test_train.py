@@ -105,6 +105,38 @@ def test_tiny_budget_writes_a_valid_summary(tmp_path, algo, flags):
     assert (s["lagrange_multiplier"] is not None) == (algo == "ppo_lag")
 
 
+def test_native_vector_env_trains_exactly_as_the_subprocess_envs(tmp_path):
+    """Input mode without the filter: the batched env is the default and changes nothing.
+
+    Same seed, same envs bit for bit, so PPO sees the same data: the training episodes
+    (returns, lengths, costs) and the evaluation of the trained policy are the same.
+    """
+    argv = ["--algo", "ppo", "--no-filter", "--env-kwargs", '{"action_mode": "inputs"}']
+    argv += ["--seed", "5", "--timesteps", "128", "--n-envs", "2", "--episode-steps", "16"]
+    argv += ["--eval-episodes", "1", "--no-progress", "--quick", "--no-reference"]
+    runs = {}
+    for kind in ("auto", "subproc"):
+        out = train.main([*argv, "--vec-env", kind, "--out", str(tmp_path / kind)])
+        rows = list(csv.DictReader((out / "episodes.csv").open()))
+        summary = json.loads((out / "summary.json").read_text())
+        runs[kind] = ([(float(r["return"]), r["length"], r["cost"]) for r in rows], summary)
+    assert runs["auto"][1]["vec_env"] == "native" and runs["subproc"][1]["vec_env"] == "subproc"
+    native, sub = runs["auto"][0], runs["subproc"][0]
+    assert native and [e[1:] for e in native] == [e[1:] for e in sub]
+    # SB3's Monitor rounds the return to 6 decimals, VecMonitor sums it in float32
+    assert [e[0] for e in native] == pytest.approx([e[0] for e in sub], rel=1e-6, abs=1e-5)
+    # SubprocVecEnv hands PPO float64 rewards, the native adapter float32 (as DummyVecEnv)
+    assert runs["auto"][1]["mean_return"] == pytest.approx(
+        runs["subproc"][1]["mean_return"], rel=1e-6
+    )
+
+
+def test_native_vector_env_refused_where_it_cannot_step_the_run():
+    with pytest.raises(SystemExit) as exc:
+        train.parse_args(["--filter", "--vec-env", "native", "--quick"])
+    assert exc.value.code == 2
+
+
 def test_yml_env_kwargs_apply_unless_the_cli_picks_another_action_mode(tmp_path):
     hp = train.load_hyperparams(train.HYPERPARAMS / "ppo.yml", "aiauv_gym/AIAUVReach-v1")
     recommended = train.env_kwargs_of(hp)
