@@ -18,7 +18,7 @@ from aiauv_gym.scenario.plots import (
     plot_overview,
     plot_path_3d,
 )
-from aiauv_gym.scenario.runner import CONTROLLERS, run_scenario
+from aiauv_gym.scenario.runner import ALL_CONTROLLERS, CONTROLLERS, run_scenario
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -28,7 +28,14 @@ def _parser() -> argparse.ArgumentParser:
         "and write figures and metrics.json.",
     )
     p.add_argument("--out", default="runs/scenario", help="output folder (default runs/scenario)")
-    p.add_argument("--controller", choices=[*CONTROLLERS, "both"], default="both")
+    p.add_argument(
+        "--controller",
+        choices=[*ALL_CONTROLLERS, "both", "all"],
+        default="both",
+        help="'both': the thesis's two unified controllers (hierarchical, n_task); 'all': "
+        "those and the decoupled baseline (kinematic task priority, velocity control, "
+        "allocation; default both)",
+    )
     p.add_argument(
         "--duration",
         type=float,
@@ -85,7 +92,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    names = list(CONTROLLERS) if args.controller == "both" else [args.controller]
+    names = {"both": list(CONTROLLERS), "all": list(ALL_CONTROLLERS)}.get(
+        args.controller, [args.controller]
+    )
     logs, metrics = {}, {}
     for name in names:
         try:

@@ -10,7 +10,7 @@ Three distances are kept apart (all [m], at the last step of each segment):
 * **set-point error** ``||p_e - p_set||``: the distance to the raw set-point, at most
   the sum of the two.
 
-Per controller key (``"hierarchical"``, ``"n_task"``):
+Per controller key (``"hierarchical"``, ``"n_task"``, ``"decoupled"``):
 
 ================================================  ============================================
 key                                               meaning
@@ -40,6 +40,14 @@ key                                               meaning
 ``internal_force_max``                            max ``||N^T u||``, N the null space of B [N]
 ``rate_bound_active_fraction``                    fraction of steps with some ``|du|`` at the
                                                   rate bound
+``input_box_active_fraction``                     fraction of steps with some input on its
+                                                  box: ``|u| = u_max`` or ``|du| = du_max``
+``allocation_error``                              decoupled controller only (else ``None``):
+                                                  ``median``, ``p95``, ``max`` of
+                                                  ``||B u - tau_cmd||`` [N, N m]
+``allocation_saturated_fraction``                 decoupled controller only (else ``None``):
+                                                  fraction of steps with a box bound active
+                                                  at the allocated input
 ``solve_time_ms``                                 ``median``, ``p95``, ``max`` per control step,
                                                   all levels [ms]
 ``fallbacks``                                     rung -> number of steps that used it
@@ -132,6 +140,10 @@ def compute_metrics(log: ScenarioLog, cfg: ScenarioConfig) -> dict[str, Any]:
     du = np.abs(np.diff(log.u, axis=0))
     at_bound = du >= cfg.du_max - 1e-5  # the QP box sits BOX_MARGIN = 1e-6 inside
     active = float(np.mean(np.any(at_bound, axis=1))) if du.size else 0.0
+    du_all = np.abs(np.diff(log.u, axis=0, prepend=np.zeros((1, log.u.shape[1]))))
+    on_box = (du_all >= cfg.du_max - 1e-5) | (np.abs(log.u) >= cfg.u_max - 1e-5)
+    box_active = float(np.mean(np.any(on_box, axis=1)))
+    alloc = log.allocation_error
     track_380 = _window_max(track_err, log.t, 380.0, 400.0)
     m: dict[str, Any] = {
         "min_barrier": mins,
@@ -154,6 +166,17 @@ def compute_metrics(log: ScenarioLog, cfg: ScenarioConfig) -> dict[str, Any]:
         "max_abs_torque": float(np.abs(log.u[:, n_thr:]).max()),
         "internal_force_max": float(log.internal_force.max()),
         "rate_bound_active_fraction": active,
+        "input_box_active_fraction": box_active,
+        "allocation_error": None
+        if alloc.size == 0
+        else {
+            "median": float(np.median(alloc)),
+            "p95": float(np.percentile(alloc, 95)),
+            "max": float(alloc.max()),
+        },
+        "allocation_saturated_fraction": None
+        if log.allocation_saturated.size == 0
+        else float(np.mean(log.allocation_saturated)),
         "solve_time_ms": {
             "median": float(np.median(ts_ms)),
             "p95": float(np.percentile(ts_ms, 95)),
@@ -178,7 +201,8 @@ def claims(m: dict[str, Any], controller: str) -> dict[str, bool | None]:
     * ``reachable_tracked``: at the end of every reachable segment the end-effector is
       within 1 cm of p_d(t) and within 0.01 in attitude of q_d(t);
     * ``no_fallback``: no step used the fallback ladder;
-    * ``priority_380_400``: hierarchical — EE tracking error < 1 mm in 380-400 s;
+    * ``priority_380_400``: hierarchical (and the decoupled baseline, whose kinematic
+      layer has the same strict priority) — EE tracking error < 1 mm in 380-400 s;
       N-task — more than 1 cm there (the soft-priority compromise).
 
     A claim whose window the run does not reach is ``None``.

@@ -13,7 +13,7 @@ import numpy as np  # noqa: E402
 from aiauv_gym.scenario.config import ScenarioConfig  # noqa: E402
 from aiauv_gym.scenario.runner import ScenarioLog  # noqa: E402
 
-_COLORS = {"hierarchical": "tab:blue", "n_task": "tab:orange"}
+_COLORS = {"hierarchical": "tab:blue", "n_task": "tab:orange", "decoupled": "tab:green"}
 
 
 def _sphere(ax, center, radius) -> None:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -14,13 +14,22 @@ from aiauv_gym.control.controller import (
     n_task_controller,
     thesis_tasks,
 )
+from aiauv_gym.control.decoupled import (
+    DecoupledController,
+    DecoupledResult,
+    decoupled_controller,
+)
 from aiauv_gym.control.reference import PoseReference
 from aiauv_gym.errors import ConfigurationError
 from aiauv_gym.model import AIAUV
 from aiauv_gym.model.rotations import quat_conjugate, quat_multiply, rot_to_quat
 from aiauv_gym.scenario.config import ScenarioConfig, active_setpoint
 
+#: The thesis's two unified controllers (``--controller both``).
 CONTROLLERS = ("hierarchical", "n_task")
+#: Every controller the scenario runs (``--controller all``): the thesis's two and the
+#: decoupled baseline of :mod:`aiauv_gym.control.decoupled`.
+ALL_CONTROLLERS = (*CONTROLLERS, "decoupled")
 
 
 @dataclass
@@ -28,7 +37,7 @@ class ScenarioLog:
     """Time series of one run (N control steps; arrays have N rows).
 
     Attributes:
-        controller: ``"hierarchical"`` or ``"n_task"``.
+        controller: One of :data:`ALL_CONTROLLERS`.
         t: Time [s]. Shape (N,).
         x: State at each step. Shape (N, 13+2n).
         u: Applied input. Shape (N, m).
@@ -54,6 +63,10 @@ class ScenarioLog:
         compile_time_s: Wall time of the set-up before the loop, a thrown-away warm-up
             step (one controller and one model step) included: on a fresh checkout
             it compiles the numba kernels, afterwards it loads them from the cache [s].
+        allocation_error: Decoupled controller only (else empty): ``||B u - tau_cmd||``
+            of its allocation step [N, N m]. Shape (N,).
+        allocation_saturated: Decoupled controller only (else empty): whether a bound
+            of the allocation's input/rate box was active. Shape (N,).
     """
 
     controller: str
@@ -78,15 +91,23 @@ class ScenarioLog:
     internal_force: np.ndarray
     wall_time_s: float
     compile_time_s: float = 0.0
+    allocation_error: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    allocation_saturated: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
 
     def save(self, path: str) -> None:
         """Write the log as a compressed ``.npz``."""
         np.savez_compressed(path, **{k: np.asarray(v) for k, v in self.__dict__.items()})
 
 
-def make_controller(name: str, model: AIAUV, cfg: ScenarioConfig) -> CLFECBFController:
+def make_controller(
+    name: str, model: AIAUV, cfg: ScenarioConfig
+) -> CLFECBFController | DecoupledController:
     """The named controller with the scenario's tasks, gains and bounds."""
     tasks = thesis_tasks(model, cfg.obstacle_list, cfg.gains)
+    if name == "decoupled":
+        return decoupled_controller(
+            model, tasks, u_max=cfg.u_max, du_max=cfg.du_max, control_period=cfg.control_period
+        )
     common = {
         "u_max": cfg.u_max,
         "du_max": cfg.du_max,
@@ -101,7 +122,7 @@ def make_controller(name: str, model: AIAUV, cfg: ScenarioConfig) -> CLFECBFCont
         )
     if name == "n_task":
         return n_task_controller(model, tasks, **common)
-    raise ConfigurationError(f"controller must be one of {CONTROLLERS}, got {name!r}")
+    raise ConfigurationError(f"controller must be one of {ALL_CONTROLLERS}, got {name!r}")
 
 
 def _aligned(q: np.ndarray, like: np.ndarray) -> np.ndarray:
@@ -123,7 +144,9 @@ def internal_force(B: np.ndarray, u: np.ndarray) -> float:
     return float(np.linalg.norm(u - B.T @ w))
 
 
-def _warm_up(ctrl: CLFECBFController, model: AIAUV, x: np.ndarray, dt: float) -> None:
+def _warm_up(
+    ctrl: CLFECBFController | DecoupledController, model: AIAUV, x: np.ndarray, dt: float
+) -> None:
     """One controller and one model step, thrown away (compiles or loads the kernels)."""
     step = ctrl.compute(x, 0.0)
     model.step(x, step.u, dt)
@@ -154,7 +177,7 @@ def run_scenario(cfg: ScenarioConfig, controller: str, progress: bool = True) ->
     rows: dict[str, list] = {
         k: [] for k in ("x", "u", "pe", "qe", "pr", "qr", "sp", "sq", "seg", "h", "e", "ts", "rung")
     }
-    rows["null"] = []
+    rows["null"], rows["alloc"], rows["sat"] = [], [], []
     _set_targets(ctrl, target)
     _warm_up(ctrl, model, x, dt)
     start = time.perf_counter()
@@ -182,6 +205,9 @@ def run_scenario(cfg: ScenarioConfig, controller: str, progress: bool = True) ->
         rows["e"].append(list(step.task_errors.values()))
         rows["ts"].append(step.qp.solve_time_s)
         rows["rung"].append(step.qp.rung)
+        if isinstance(step.qp, DecoupledResult):
+            rows["alloc"].append(step.qp.allocation_error)
+            rows["sat"].append(step.qp.saturated)
         x = model.step(x, step.u, dt)
         target = ref.step(sp.position, sp.quaternion, dt)
     wall = time.perf_counter() - start
@@ -208,10 +234,12 @@ def run_scenario(cfg: ScenarioConfig, controller: str, progress: bool = True) ->
         internal_force=np.array(rows["null"]),
         wall_time_s=wall,
         compile_time_s=compile_time,
+        allocation_error=np.array(rows["alloc"], dtype=float),
+        allocation_saturated=np.array(rows["sat"], dtype=bool),
     )
 
 
-def _set_targets(ctrl: CLFECBFController, target) -> None:
+def _set_targets(ctrl: CLFECBFController | DecoupledController, target) -> None:
     """Hand the reference model's pose and its derivatives to the end-effector tasks."""
     ctrl.task("ee_position").set_reference(target.position, target.velocity, target.acceleration)
     ctrl.task("ee_attitude").set_reference(
