@@ -1,0 +1,128 @@
+"""Decoupled baseline against the unified controllers, with and without saturation.
+
+    python scripts/decoupled_comparison.py --jobs 2
+
+runs the thesis scenario (400 s) with the three controllers (``hierarchical``,
+``n_task``, ``decoupled``) on the packaged config and on variants with tighter input
+limits and a looser rate bound, writes every run's metrics to
+``docs/figures/decoupled_comparison.json`` and rewrites the table between
+``<!-- decoupled:start -->`` and ``<!-- decoupled:end -->`` in ``docs/controller.md``.
+``--check`` only reports whether the doc's table is the one the JSON gives (exit
+status 1 if not); ``--from-json`` regenerates the table from the JSON without running.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+DOC = ROOT / "docs" / "controller.md"
+DATA = ROOT / "docs" / "figures" / "decoupled_comparison.json"
+START, END = "<!-- decoupled:start -->", "<!-- decoupled:end -->"
+CONTROLLERS = ("hierarchical", "n_task", "decoupled")
+
+#: (label, config overrides): the packaged scenario and its input-limit variants.
+VARIANTS: tuple[tuple[str, dict[str, float]], ...] = (
+    ("thesis scenario (u_max 50, du_max 0.1)", {}),
+    ("u_max 20", {"u_max": 20.0}),
+    ("u_max 10", {"u_max": 10.0}),
+    ("u_max 2", {"u_max": 2.0}),
+    ("du_max 1.0 (rate bound 10x looser)", {"du_max": 1.0}),
+)
+
+
+def _run(args: tuple[str, dict[str, float], str, float | None]) -> dict[str, Any]:
+    from aiauv_gym.scenario.config import ScenarioConfig
+    from aiauv_gym.scenario.metrics import compute_metrics
+    from aiauv_gym.scenario.runner import run_scenario
+
+    label, overrides, controller, duration = args
+    extra = {} if duration is None else {"duration": duration}
+    cfg = ScenarioConfig.load(None, **overrides, **extra)
+    m = compute_metrics(run_scenario(cfg, controller, progress=False), cfg)
+    return {"variant": label, "overrides": overrides, "controller": controller, "metrics": m}
+
+
+def _mm(v: float | None, digits: int = 2) -> str:
+    return "-" if v is None else f"{1e3 * v:.{digits}f}"
+
+
+def row(r: dict[str, Any]) -> str:
+    """One table row of a run."""
+    m = r["metrics"]
+    reach = m["segment_reachable"]
+    ends = [e for e, ok in zip(m["ee_tracking_error_end_of_segment"], reach, strict=True) if ok]
+    done = [e for e in ends if e is not None]
+    tracked = sum(e < 0.01 for e in done)
+    alloc = m.get("allocation_error")
+    alloc_cell = "-" if alloc is None else f"{alloc['median']:.2g} / {alloc['max']:.3g}"
+    return (
+        f"| {r['variant']} | {r['controller']} | {_mm(max(done) if done else None, 1)} | "
+        f"{tracked}/{len(done)} | {_mm(m['ee_tracking_error_max_380_400'])} | "
+        f"{min(m['min_barrier'].values()):+.4f} | {alloc_cell} | "
+        f"{100 * m['input_box_active_fraction']:.1f} | {m['max_abs_thrust']:.2f} | "
+        f"{m['base_position_error_max_reachable']:.3f} |"
+    )
+
+
+def table(runs: list[dict[str, Any]]) -> str:
+    """The markdown table of all runs (variant by variant, controllers in order)."""
+    head = (
+        "| variant | controller | worst tracking error at reachable segment ends [mm] | "
+        "tracked < 1 cm | max EE tracking error 380-400 s [mm] | min barrier | "
+        "allocation error median / max [N, N m] | steps with an input on its box [%] | "
+        "max thrust [N] | max base error, reachable segments [m] |"
+    )
+    rule = "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"
+    return "\n".join([head, rule, *(row(r) for r in runs)])
+
+
+def _block(runs: list[dict[str, Any]], command: str) -> str:
+    return f"{START}\n`{command}`; packaged start, one run per cell\n\n{table(runs)}\n{END}"
+
+
+def _replace(text: str, block: str) -> str:
+    if START not in text or END not in text:
+        raise SystemExit(f"{DOC} has no {START} ... {END} block")
+    head, rest = text.split(START, 1)
+    return head + block + rest.split(END, 1)[1]
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the comparison (or read its JSON) and write the table; the exit status."""
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--jobs", type=int, default=1, help="worker processes")
+    p.add_argument("--duration", type=float, default=None, help="simulated time [s] (test)")
+    p.add_argument("--from-json", action="store_true", help="only regenerate the table")
+    p.add_argument("--check", action="store_true", help="exit 1 if the doc is not up to date")
+    p.add_argument("--json", type=Path, default=DATA, help="where the runs' metrics go")
+    p.add_argument("--doc", type=Path, default=DOC, help="the markdown file to update")
+    args = p.parse_args(argv)
+    command = "python scripts/decoupled_comparison.py --jobs 2"
+    if args.check or args.from_json:
+        runs = json.loads(args.json.read_text())["runs"]
+    else:
+        tasks = [(lab, ov, c, args.duration) for lab, ov in VARIANTS for c in CONTROLLERS]
+        with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+            runs = list(pool.map(_run, tasks))
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps({"command": command, "runs": runs}, indent=1))
+    text = args.doc.read_text()
+    new = _replace(text, _block(runs, command))
+    if args.check:
+        if new != text:
+            print(f"{args.doc} is not up to date with {args.json}", file=sys.stderr)
+            return 1
+        return 0
+    args.doc.write_text(new)
+    print(table(runs))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
