@@ -24,10 +24,11 @@ from aiauv_gym.control.controller import (
     n_task_controller,
     thesis_tasks,
 )
+from aiauv_gym.control.decoupled import decoupled_controller
 from aiauv_gym.errors import ConfigurationError
 from aiauv_gym.model import AIAUV
 
-KINDS = ("hierarchical", "n_task")
+KINDS = ("hierarchical", "n_task", "decoupled")
 
 
 class ReferencePolicy:
@@ -37,7 +38,9 @@ class ReferencePolicy:
         env: The AIAUV env or VecEnv the policy acts in (possibly wrapped): it is read at
             every step for the state, target, obstacle and previous input, so it must
             be the env whose observations are passed to :meth:`predict`.
-        kind: ``"hierarchical"`` (two levels, (5.81)-(5.82)) or ``"n_task"`` (5.80).
+        kind: ``"hierarchical"`` (two levels, (5.81)-(5.82)), ``"n_task"`` (5.80) or
+            ``"decoupled"`` (the kinematic / velocity / allocation baseline of
+            :mod:`aiauv_gym.control.decoupled`, same tasks and priorities).
         hold_base: Regulate the base to where it was at the episode start (the
             lower-priority base-position task); otherwise the task follows the base.
     """
@@ -52,6 +55,7 @@ class ReferencePolicy:
         self.model = AIAUV(max_substep=base.model.max_substep)
         self.input_limit = float(base.input_limit)
         self.du_max = float(base.du_max)
+        self.dt = float(getattr(base, "dt", 0.05))
         self.margin = float(base.obstacle_margin)
         self.sigma_min = float(base.sigma_min)
         self.n_state = self.model.n_state
@@ -90,6 +94,10 @@ class ReferencePolicy:
 
     def _controller(self, obstacle: tuple[np.ndarray, float]):
         tasks = thesis_tasks(self.model, obstacles=[obstacle])
+        if self.kind == "decoupled":
+            return tasks, decoupled_controller(
+                self.model, tasks, du_max=self.du_max, control_period=self.dt
+            )
         build = hierarchical_controller if self.kind == "hierarchical" else n_task_controller
         return tasks, build(self.model, tasks, du_max=self.du_max)
 
