@@ -2,9 +2,10 @@
 
     python scripts/decoupled_comparison.py --jobs 2
 
-runs the thesis scenario (400 s) with the three controllers (``hierarchical``,
-``n_task``, ``decoupled``) on the packaged config and on variants with tighter input
-limits and a looser rate bound, writes every run's metrics to
+runs the thesis scenario (400 s) with the unified controllers (``hierarchical``,
+``n_task``) and the decoupled baseline (its default singularity-robust projection and
+the exact one) on the packaged config and on variants with tighter input limits and
+rate bounds, writes every run's metrics to
 ``docs/figures/decoupled_comparison.json`` and rewrites the table between
 ``<!-- decoupled:start -->`` and ``<!-- decoupled:end -->`` in ``docs/controller.md``.
 ``--check`` only reports whether the doc's table is the one the JSON gives (exit
@@ -24,28 +25,34 @@ ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "controller.md"
 DATA = ROOT / "docs" / "figures" / "decoupled_comparison.json"
 START, END = "<!-- decoupled:start -->", "<!-- decoupled:end -->"
-CONTROLLERS = ("hierarchical", "n_task", "decoupled")
+#: (label, controller, config overrides of the controller): the table's controllers.
+CONTROLLERS: tuple[tuple[str, str, dict[str, Any]], ...] = (
+    ("hierarchical", "hierarchical", {}),
+    ("n_task", "n_task", {}),
+    ("decoupled (SR)", "decoupled", {}),
+    ("decoupled (exact projection)", "decoupled", {"decoupled": {"projection": "exact"}}),
+)
 
 #: (label, config overrides): the packaged scenario and its input-limit variants.
 VARIANTS: tuple[tuple[str, dict[str, float]], ...] = (
     ("thesis scenario (u_max 50, du_max 0.1)", {}),
-    ("u_max 20", {"u_max": 20.0}),
     ("u_max 10", {"u_max": 10.0}),
-    ("u_max 2", {"u_max": 2.0}),
+    ("u_max 1", {"u_max": 1.0}),
+    ("du_max 0.05 (rate bound 2x tighter)", {"du_max": 0.05}),
     ("du_max 1.0 (rate bound 10x looser)", {"du_max": 1.0}),
 )
 
 
-def _run(args: tuple[str, dict[str, float], str, float | None]) -> dict[str, Any]:
+def _run(args: tuple[str, dict[str, Any], str, str, float | None]) -> dict[str, Any]:
     from aiauv_gym.scenario.config import ScenarioConfig
     from aiauv_gym.scenario.metrics import compute_metrics
     from aiauv_gym.scenario.runner import run_scenario
 
-    label, overrides, controller, duration = args
+    label, overrides, name, controller, duration = args
     extra = {} if duration is None else {"duration": duration}
     cfg = ScenarioConfig.load(None, **overrides, **extra)
     m = compute_metrics(run_scenario(cfg, controller, progress=False), cfg)
-    return {"variant": label, "overrides": overrides, "controller": controller, "metrics": m}
+    return {"variant": label, "overrides": overrides, "controller": name, "metrics": m}
 
 
 def _mm(v: float | None, digits: int = 2) -> str:
@@ -107,7 +114,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.check or args.from_json:
         runs = json.loads(args.json.read_text())["runs"]
     else:
-        tasks = [(lab, ov, c, args.duration) for lab, ov in VARIANTS for c in CONTROLLERS]
+        tasks = [
+            (lab, {**ov, **cov}, name, ctrl, args.duration)
+            for lab, ov in VARIANTS
+            for name, ctrl, cov in CONTROLLERS
+        ]
         with ProcessPoolExecutor(max_workers=args.jobs) as pool:
             runs = list(pool.map(_run, tasks))
         args.json.parent.mkdir(parents=True, exist_ok=True)

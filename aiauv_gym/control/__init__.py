@@ -1,5 +1,8 @@
 """CLF-ECBF QP control: tasks, barriers, the QP layer, the hierarchy and controllers.
 
+Also the decoupled baseline (kinematic task priority, velocity loop, allocation) of
+:mod:`aiauv_gym.control.decoupled`.
+
 The controller never imports the environments.
 """
 
@@ -12,6 +15,11 @@ from aiauv_gym.control.controller import (
     hierarchical_controller,
     n_task_controller,
     thesis_tasks,
+)
+from aiauv_gym.control.decoupled import (
+    DecoupledController,
+    DecoupledResult,
+    decoupled_controller,
 )
 from aiauv_gym.control.hierarchy import (
     BarrierRow,
@@ -30,6 +38,8 @@ __all__ = [
     "CLFECBFController",
     "CLFRow",
     "ControlStep",
+    "DecoupledController",
+    "DecoupledResult",
     "HardBarrierLevel",
     "HierarchicalQP",
     "HierarchyResult",
@@ -39,6 +49,7 @@ __all__ = [
     "ThesisGains",
     "ThesisTasks",
     "ThirdOrderReference",
+    "decoupled_controller",
     "hierarchical_controller",
     "n_task_controller",
     "thesis_tasks",

@@ -31,6 +31,7 @@ import numpy as np
 
 from aiauv_gym.control.conditioning import CONDITIONINGS
 from aiauv_gym.control.controller import PRESERVE_MODES, THESIS_TASK_NAMES, ThesisGains
+from aiauv_gym.control.decoupled import ALLOCATIONS, PROJECTIONS, WEIGHTINGS
 from aiauv_gym.control.tasks.base import NORMALIZATIONS
 from aiauv_gym.errors import ConfigurationError
 from aiauv_gym.model import AIAUV
@@ -264,6 +265,36 @@ def _kappa(c: _Checker, key: str, value: object) -> float:
     return v
 
 
+#: Options of the decoupled baseline (``"decoupled"`` key) -> check name or choices.
+_DECOUPLED: dict[str, str | tuple[str, ...]] = {
+    "velocity_gain": "positive",
+    "default_task_gain": "positive",
+    "set_gain": "positive",
+    "set_activation": "nonneg",
+    "damping": "nonneg",
+    "allocation_regularization": "nonneg",
+    "feedforward": "flag",
+    "projection": PROJECTIONS,
+    "allocation": ALLOCATIONS,
+    "allocation_weighting": WEIGHTINGS,
+}
+
+
+def _decoupled(c: _Checker, key: str, value: object) -> dict[str, Any] | None:
+    """Keyword arguments of :class:`~aiauv_gym.control.decoupled.DecoupledController`."""
+    if value is None:
+        return None
+    d = c.obj(key, value, (), tuple(_DECOUPLED))
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        check = _DECOUPLED[k]
+        if isinstance(check, tuple):
+            out[k] = c.choice(f"{key}.{k}", v, check)
+        else:
+            out[k] = getattr(c, check)(f"{key}.{k}", v)
+    return out
+
+
 _Check = Callable[[_Checker, str, object], Any]
 
 #: Key -> check; the keys with a default in :class:`ScenarioConfig` may be left out.
@@ -294,6 +325,7 @@ _SCHEMA: dict[str, _Check] = {
     "conditioning_kappa": _kappa,
     "condition_levels": lambda c, k, v: c.choice(k, v, ("last", "all")),
     "posture": _posture,
+    "decoupled": _decoupled,
 }
 
 
@@ -332,6 +364,7 @@ class ScenarioConfig:
     conditioning_kappa: float = 1e-4
     condition_levels: str = "last"
     posture: dict[str, float] | None = None
+    decoupled: dict[str, Any] | None = None
     source: str = "<dict>"
     extra: dict[str, Any] = field(default_factory=dict)
 

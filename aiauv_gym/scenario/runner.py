@@ -106,7 +106,12 @@ def make_controller(
     tasks = thesis_tasks(model, cfg.obstacle_list, cfg.gains)
     if name == "decoupled":
         return decoupled_controller(
-            model, tasks, u_max=cfg.u_max, du_max=cfg.du_max, control_period=cfg.control_period
+            model,
+            tasks,
+            u_max=cfg.u_max,
+            du_max=cfg.du_max,
+            control_period=cfg.control_period,
+            **(cfg.decoupled or {}),
         )
     common = {
         "u_max": cfg.u_max,
