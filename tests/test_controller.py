@@ -96,9 +96,12 @@ def level_task_rows(level: list, ctx) -> np.ndarray:
 
 
 # --------------------------------------------------------------- strict priority
-@pytest.mark.parametrize("preserve", ["clf", "outputs"])
-def test_second_level_never_worsens_first_level_rows(eelume, preserve):
-    """L_gV_i u2 <= L_gV_i u1 for every level-1 CLF row, a_k u2 >= a_k u1 for its barriers;
+@pytest.mark.parametrize(
+    ("preserve", "carry"), [("clf", "value"), ("outputs", "value"), ("outputs", "bound")]
+)
+def test_second_level_never_worsens_first_level_rows(eelume, preserve, carry):
+    """L_gV_i u2 <= L_gV_i u1 for every level-1 CLF row, a_k u2 >= a_k u1 for its barriers
+    (``carry_barriers="value"``, (3.64)) or a_k u2 >= min(b_k, a_k u1) (``"bound"``);
     with ``preserve="outputs"`` also A_i u2 = A_i u1 for the level-1 tasks' outputs.
 
     Tolerance per row: 1e-6 (1 + |a u1|) for the solver, plus ||a||_1 times the final
@@ -109,7 +112,9 @@ def test_second_level_never_worsens_first_level_rows(eelume, preserve):
     tasks = thesis_tasks(eelume, [OBSTACLE])
     # A wide rate bound: with the default 0.1 per step level 1 uses up the box and
     # level 2 has nothing left to move.
-    ctrl = hierarchical_controller(eelume, tasks, du_max=20.0, preserve=preserve)
+    ctrl = hierarchical_controller(
+        eelume, tasks, du_max=20.0, preserve=preserve, carry_barriers=carry
+    )
     output_gap = 0.0
     m = eelume.n_inputs
     nominal, changed, n_states = 0, 0, 60
@@ -137,7 +142,8 @@ def test_second_level_never_worsens_first_level_rows(eelume, preserve):
         for row in bars:
             a_u1 = row.a @ u1
             tol = 1e-6 * (1 + abs(a_u1)) + np.abs(row.a).sum() * clip
-            assert row.a @ u2 >= a_u1 - tol, row.name
+            floor = a_u1 if carry == "value" else min(row.b, a_u1)
+            assert row.a @ u2 >= floor - tol - 1e-6 * abs(floor), row.name
             assert row.a @ u2 >= row.b - tol - 1e-6 * abs(row.b), row.name
         A1 = level_task_rows(ctrl.levels[0], step.context)
         tol = 1e-6 * (1 + np.abs(A1 @ u1)) + np.abs(A1).sum(1) * clip + ctrl.qp.output_tol

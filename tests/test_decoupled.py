@@ -26,6 +26,7 @@ from aiauv_gym.model.rotations import attitude_error_quaternion, rot_to_quat
 from aiauv_gym.registration import register_envs
 from aiauv_gym.scenario.cli import main as scenario_main
 from aiauv_gym.scenario.config import ScenarioConfig
+from aiauv_gym.scenario.runner import make_controller
 from baselines import ReferencePolicy
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -267,3 +268,18 @@ def test_comparison_table_in_the_docs_is_the_scripts():
         cwd=ROOT,
     )
     assert out.returncode == 0, out.stderr
+
+
+def test_config_key_decoupled_reaches_the_controller(model):
+    """The scenario config's ``decoupled`` options are checked and handed on."""
+    cfg = ScenarioConfig.load(None, decoupled={"projection": "exact", "velocity_gain": 2.0})
+    ctrl = make_controller("decoupled", model, cfg)
+    assert isinstance(ctrl, DecoupledController)
+    assert ctrl.projection == "exact" and ctrl.velocity_gain == 2.0
+    assert ctrl.u_max == cfg.u_max and ctrl.du_max == cfg.du_max
+    with pytest.raises(ConfigurationError, match=r"decoupled\.projection"):
+        ScenarioConfig.load(None, decoupled={"projection": "svd"})
+    with pytest.raises(ConfigurationError, match="unknown key"):
+        ScenarioConfig.load(None, decoupled={"gain": 1.0})
+    with pytest.raises(ConfigurationError, match=r"decoupled\.set_gain"):
+        ScenarioConfig.load(None, decoupled={"set_gain": -1.0})

@@ -116,6 +116,10 @@ class CLFECBFController:
             for the lower levels, which the exact rows together with the barrier rows
             carried at their values (3.64) leave almost none (the base then drifts
             while it could be held). 0 by default; 1e-4 in ``hierarchical_controller``.
+        carry_barriers: How a level's barrier rows are carried to the levels below
+            (:class:`~aiauv_gym.control.hierarchy.HierarchicalQP`): ``"value"``
+            (default, thesis (3.64)) or ``"bound"`` (their own bound, as in HQP;
+            ``"bound"`` in ``hierarchical_controller``, docs/controller.md choice 4).
     """
 
     def __init__(
@@ -133,6 +137,7 @@ class CLFECBFController:
         conditioning: str = "none",
         conditioning_kappa: float = 1e-4,
         condition_levels: str = "last",
+        carry_barriers: str = "value",
     ) -> None:
         if not levels or any(len(level) == 0 for level in levels):
             raise ConfigurationError("need at least one level and no empty level")
@@ -175,6 +180,7 @@ class CLFECBFController:
             backend=backend,
             raise_on_failure=raise_on_failure,
             output_tol=output_tol,
+            carry_barriers=carry_barriers,
         )
         self.u_prev = np.zeros(model.n_inputs)
 
@@ -456,11 +462,18 @@ def hierarchical_controller(
 ) -> CLFECBFController:
     """The thesis's two-level task-priority controller (5.81)-(5.82).
 
-    Keyword arguments go to :class:`CLFECBFController`; :data:`RECOMMENDED` and
-    ``preserve="outputs"`` with ``output_tol=1e-4`` fill those not given (pass
-    ``preserve="clf"`` for the thesis's literal carried rows).
+    Keyword arguments go to :class:`CLFECBFController`; :data:`RECOMMENDED`,
+    ``preserve="outputs"`` with ``output_tol=1e-4`` and ``carry_barriers="bound"`` fill
+    those not given (pass ``preserve="clf"`` and ``carry_barriers="value"`` for the
+    thesis's literal carried rows).
     """
-    kwargs = {**RECOMMENDED, "preserve": "outputs", "output_tol": 1e-4, **kwargs}
+    kwargs = {
+        **RECOMMENDED,
+        "preserve": "outputs",
+        "output_tol": 1e-4,
+        "carry_barriers": "bound",
+        **kwargs,
+    }
     level1 = [*tasks.barriers, tasks.ee_position, tasks.ee_attitude]
     level2 = [tasks.base_position, tasks.joint_velocity]
     if tasks.posture is not None:

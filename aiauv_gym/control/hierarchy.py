@@ -81,6 +81,9 @@ from aiauv_gym.control.qp import DEFAULT_BACKEND, DenseQP, QPProblem, QPResult
 from aiauv_gym.errors import ConfigurationError, InputShapeError, ParameterError, QPError
 
 BOX_MARGIN = 1e-6
+
+#: Modes of ``HierarchicalQP(carry_barriers=...)``.
+CARRY_BARRIERS = ("value", "bound")
 """Inward margin [N or N m] of the input box handed to each level's QP."""
 
 STATUS_SOLVED = "solved"
@@ -425,9 +428,19 @@ class HierarchicalQP:
         confirm_infeasible: Passed to every level's
             :class:`~aiauv_gym.control.qp.DenseQP` (re-solve DAQP's "infeasible"
             with Clarabel).
+        carry_barriers: How a level's barrier rows reach the levels below it.
+            ``"value"`` (default, thesis (3.64)): at the value the level's solution
+            gives them, ``a_k u >= a_k u*``; an inactive pair of opposite rows (a
+            joint's lower and upper limit) then pins that joint's acceleration.
+            ``"bound"``: at their own bound where ``u*`` meets it, ``a_k u >= b_k``,
+            and at ``a_k u*`` only where ``u*`` needed a slack (the hierarchical QPs
+            of Kanoun et al. 2011 and Escande et al. 2014: a lower level keeps a
+            higher level's inequalities, not the point it chose inside them).
+            ``ConfigurationError`` for anything else.
 
     Raises:
-        ConfigurationError: For no levels or negative row counts.
+        ConfigurationError: For no levels, negative row counts or an unknown
+            ``carry_barriers``.
         ParameterError: For a bad ``u_max``, ``du_max``, ``carry_tol`` or ``soften_weight``.
         InputShapeError: If ``u_max`` or ``du_max`` has the wrong shape.
     """
@@ -446,7 +459,13 @@ class HierarchicalQP:
         output_tol: float = 0.0,
         soften: bool = True,
         confirm_infeasible: bool = True,
+        carry_barriers: str = "value",
     ):
+        if carry_barriers not in CARRY_BARRIERS:
+            raise ConfigurationError(
+                f"carry_barriers must be one of {CARRY_BARRIERS}, got {carry_barriers!r}"
+            )
+        self.carry_barriers = carry_barriers
         self.m = int(n_inputs)
         self.shapes = tuple(LevelShape(*map(int, s)) for s in level_shapes)
         if self.m < 1 or not self.shapes or any(min(s) < 0 for s in self.shapes):
@@ -631,6 +650,7 @@ class _Run:
         self.times = [0.0] * n
         self.G = np.zeros((0, hqp.m))
         self.extra = np.zeros(0)  # absolute tolerance added per carried row
+        self.bounds = np.zeros(0)  # carry_barriers="bound": floor of G u* per carried row
         self.notes: list[str] = []
 
     def _solve_level(self, k: int, u_last: np.ndarray | None, soften: bool) -> np.ndarray | None:
@@ -655,14 +675,24 @@ class _Run:
         return np.minimum(np.maximum(res.z[: self.hqp.m], self.box.lo), self.box.hi)
 
     def _carried_rhs(self, u_last: np.ndarray) -> np.ndarray:
-        r"""Right-hand side :math:`G u^*_{n-1} + \tau` of the carried rows (3.63)-(3.64)."""
+        r"""Right-hand side :math:`G u^*_{n-1} + \tau` of the carried rows (3.63)-(3.64).
+
+        With ``carry_barriers="bound"`` a barrier row's is ``max(-b_k, -a_k u*)``
+        instead of ``-a_k u*`` (the row's own bound where u* meets it).
+        """
         g = self.G @ u_last
+        if self.bounds.size:
+            g = np.maximum(g, self.bounds)
         return g + self.hqp.carry_tol * (1.0 + np.abs(g)) + self.extra
 
     def _carry(self, k: int) -> None:
         r"""Append level ``k``'s rows, in :math:`\le` form, to the carried matrix G."""
         r = self.rows[k]
         self.G = np.vstack([self.G, r.clf_a, -r.bar_a, r.task_a, -r.task_a])
+        if self.hqp.carry_barriers == "bound":  # -inf: no floor (CLF and output rows)
+            nc, nt = r.clf_b.size, 2 * r.task_a.shape[0]
+            self.bounds = np.concatenate([self.bounds, np.full(nc, -np.inf), -r.bar_b])
+            self.bounds = np.concatenate([self.bounds, np.full(nt, -np.inf)])
         n_rows, n_out = r.clf_b.size + r.bar_b.size, 2 * r.task_a.shape[0]
         extra = np.concatenate([np.zeros(n_rows), np.full(n_out, self.hqp.output_tol)])
         self.extra = np.concatenate([self.extra, extra])

@@ -32,6 +32,7 @@ import numpy as np
 from aiauv_gym.control.conditioning import CONDITIONINGS
 from aiauv_gym.control.controller import PRESERVE_MODES, THESIS_TASK_NAMES, ThesisGains
 from aiauv_gym.control.decoupled import ALLOCATIONS, PROJECTIONS, WEIGHTINGS
+from aiauv_gym.control.hierarchy import CARRY_BARRIERS
 from aiauv_gym.control.tasks.base import NORMALIZATIONS
 from aiauv_gym.errors import ConfigurationError
 from aiauv_gym.model import AIAUV
@@ -321,6 +322,7 @@ _SCHEMA: dict[str, _Check] = {
     "clf_value_offset": lambda c, k, v: c.positive(k, v),
     "preserve": lambda c, k, v: c.choice(k, v, PRESERVE_MODES),
     "output_tol": lambda c, k, v: c.nonneg(k, v),
+    "carry_barriers": lambda c, k, v: c.choice(k, v, CARRY_BARRIERS),
     "conditioning": lambda c, k, v: c.choice(k, v, CONDITIONINGS),
     "conditioning_kappa": _kappa,
     "condition_levels": lambda c, k, v: c.choice(k, v, ("last", "all")),
@@ -360,6 +362,7 @@ class ScenarioConfig:
     clf_value_offset: float = 1e-6
     preserve: str = "outputs"
     output_tol: float = 1e-4
+    carry_barriers: str = "bound"
     conditioning: str = "floor"
     conditioning_kappa: float = 1e-4
     condition_levels: str = "last"

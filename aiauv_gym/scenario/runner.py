@@ -123,7 +123,12 @@ def make_controller(
     }
     if name == "hierarchical":
         return hierarchical_controller(
-            model, tasks, preserve=cfg.preserve, output_tol=cfg.output_tol, **common
+            model,
+            tasks,
+            preserve=cfg.preserve,
+            output_tol=cfg.output_tol,
+            carry_barriers=cfg.carry_barriers,
+            **common,
         )
     if name == "n_task":
         return n_task_controller(model, tasks, **common)
