@@ -333,6 +333,10 @@ def check_headline_claims(name: str, m: dict) -> None:
     if name == "hierarchical":
         assert m["ee_position_error_max_380_400"] < 1e-3, m["ee_position_error_max_380_400"]
         assert m["base_position_error_max_380_400"] > 0.1
+        # level 2 holds the base while the tasks are compatible (carry_barriers="bound")
+        assert m["base_position_error_max_reachable"] <= 0.05, m[
+            "base_position_error_max_reachable"
+        ]
     else:
         assert m["ee_position_error_max_380_400"] > 1e-2
     assert all(m["claims"].values()), (name, m["claims"])

@@ -118,8 +118,8 @@ class CLFECBFController:
             while it could be held). 0 by default; 1e-4 in ``hierarchical_controller``.
         carry_barriers: How a level's barrier rows are carried to the levels below
             (:class:`~aiauv_gym.control.hierarchy.HierarchicalQP`): ``"value"``
-            (default, thesis (3.64)) or ``"bound"`` (their own bound, as in HQP;
-            ``"bound"`` in ``hierarchical_controller``, docs/controller.md choice 4).
+            (default, thesis (3.64)) or ``"bound"`` (their own bound, as in HQP; the
+            packaged scenario's, docs/controller.md choice 9).
     """
 
     def __init__(
@@ -462,18 +462,12 @@ def hierarchical_controller(
 ) -> CLFECBFController:
     """The thesis's two-level task-priority controller (5.81)-(5.82).
 
-    Keyword arguments go to :class:`CLFECBFController`; :data:`RECOMMENDED`,
-    ``preserve="outputs"`` with ``output_tol=1e-4`` and ``carry_barriers="bound"`` fill
-    those not given (pass ``preserve="clf"`` and ``carry_barriers="value"`` for the
-    thesis's literal carried rows).
+    Keyword arguments go to :class:`CLFECBFController`; :data:`RECOMMENDED` and
+    ``preserve="outputs"`` with ``output_tol=1e-4`` fill those not given (pass
+    ``preserve="clf"`` for the thesis's literal carried rows; ``carry_barriers="bound"``
+    is the packaged scenario's, docs/controller.md choice 9).
     """
-    kwargs = {
-        **RECOMMENDED,
-        "preserve": "outputs",
-        "output_tol": 1e-4,
-        "carry_barriers": "bound",
-        **kwargs,
-    }
+    kwargs = {**RECOMMENDED, "preserve": "outputs", "output_tol": 1e-4, **kwargs}
     level1 = [*tasks.barriers, tasks.ee_position, tasks.ee_attitude]
     level2 = [tasks.base_position, tasks.joint_velocity]
     if tasks.posture is not None:
