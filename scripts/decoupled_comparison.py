@@ -8,8 +8,10 @@ the exact one) on the packaged config and on variants with tighter input limits 
 rate bounds, writes every run's metrics to
 ``docs/figures/decoupled_comparison.json`` and rewrites the table between
 ``<!-- decoupled:start -->`` and ``<!-- decoupled:end -->`` in ``docs/controller.md``.
-``--check`` only reports whether the doc's table is the one the JSON gives (exit
-status 1 if not); ``--from-json`` regenerates the table from the JSON without running.
+Where ``README.md`` has ``<!-- decoupled-table:start -->`` ...
+``<!-- decoupled-table:end -->``, the short table of three variants goes there too.
+``--check`` only reports whether the tables are the ones the JSON gives (exit status
+1 if not); ``--from-json`` regenerates them from the JSON without running.
 """
 
 from __future__ import annotations
@@ -24,7 +26,15 @@ from typing import Any
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "controller.md"
 DATA = ROOT / "docs" / "figures" / "decoupled_comparison.json"
+README = ROOT / "README.md"
 START, END = "<!-- decoupled:start -->", "<!-- decoupled:end -->"
+#: The README's short table (written only where README.md has these markers).
+README_START, README_END = "<!-- decoupled-table:start -->", "<!-- decoupled-table:end -->"
+README_VARIANTS = (
+    "thesis scenario (u_max 50, du_max 0.1)",
+    "du_max 0.05 (rate bound 2x tighter)",
+    "du_max 1.0 (rate bound 10x looser)",
+)
 #: (label, controller, config overrides of the controller): the table's controllers.
 CONTROLLERS: tuple[tuple[str, str, dict[str, Any]], ...] = (
     ("hierarchical", "hierarchical", {}),
@@ -89,15 +99,49 @@ def table(runs: list[dict[str, Any]]) -> str:
     return "\n".join([head, rule, *(row(r) for r in runs)])
 
 
+def readme_table(runs: list[dict[str, Any]]) -> str:
+    """The README's short table: strict priority, barriers and saturation, three variants."""
+    lines = [
+        "| variant | controller | max EE tracking error 380-400 s [mm] | min barrier | "
+        "reachable segments tracked | steps with an input on its box [%] |",
+        "|---|---|---:|---:|---:|---:|",
+    ]
+    for r in runs:
+        if r["variant"] not in README_VARIANTS:
+            continue
+        m = r["metrics"]
+        reach = m["segment_reachable"]
+        ends = m["ee_tracking_error_end_of_segment"]
+        done = [e for e, ok in zip(ends, reach, strict=True) if ok and e is not None]
+        lines.append(
+            f"| {r['variant']} | {r['controller']} | "
+            f"{_mm(m['ee_tracking_error_max_380_400'])} | "
+            f"{min(m['min_barrier'].values()):+.4f} | {sum(e < 0.01 for e in done)}/{len(done)} | "
+            f"{100 * m['input_box_active_fraction']:.1f} |"
+        )
+    return "\n".join(lines)
+
+
 def _block(runs: list[dict[str, Any]], command: str) -> str:
     return f"{START}\n`{command}`; packaged start, one run per cell\n\n{table(runs)}\n{END}"
 
 
-def _replace(text: str, block: str) -> str:
-    if START not in text or END not in text:
-        raise SystemExit(f"{DOC} has no {START} ... {END} block")
-    head, rest = text.split(START, 1)
-    return head + block + rest.split(END, 1)[1]
+def _replace(text: str, block: str, start: str = START, end: str = END) -> str:
+    if start not in text or end not in text:
+        raise SystemExit(f"no {start} ... {end} block to replace")
+    head, rest = text.split(start, 1)
+    return head + block + rest.split(end, 1)[1]
+
+
+def _readme(runs: list[dict[str, Any]], readme: Path) -> tuple[str, str] | None:
+    """``(old, new)`` README text, or None where it has no decoupled-table markers."""
+    if not readme.exists():
+        return None
+    text = readme.read_text()
+    if README_START not in text:
+        return None
+    block = f"{README_START}\n{readme_table(runs)}\n{README_END}"
+    return text, _replace(text, block, README_START, README_END)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -109,6 +153,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--check", action="store_true", help="exit 1 if the doc is not up to date")
     p.add_argument("--json", type=Path, default=DATA, help="where the runs' metrics go")
     p.add_argument("--doc", type=Path, default=DOC, help="the markdown file to update")
+    p.add_argument("--readme", type=Path, default=README, help="README with the short table")
     args = p.parse_args(argv)
     command = "python scripts/decoupled_comparison.py --jobs 2"
     if args.check or args.from_json:
@@ -125,12 +170,18 @@ def main(argv: list[str] | None = None) -> int:
         args.json.write_text(json.dumps({"command": command, "runs": runs}, indent=1))
     text = args.doc.read_text()
     new = _replace(text, _block(runs, command))
+    readme = _readme(runs, args.readme)
     if args.check:
-        if new != text:
-            print(f"{args.doc} is not up to date with {args.json}", file=sys.stderr)
+        stale = [str(args.doc)] if new != text else []
+        if readme is not None and readme[0] != readme[1]:
+            stale.append(str(args.readme))
+        if stale:
+            print(f"{', '.join(stale)} not up to date with {args.json}", file=sys.stderr)
             return 1
         return 0
     args.doc.write_text(new)
+    if readme is not None:
+        args.readme.write_text(readme[1])
     print(table(runs))
     return 0
 
