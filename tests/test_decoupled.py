@@ -19,6 +19,7 @@ from aiauv_gym.control.decoupled import (
     decoupled_controller,
     null_projector,
 )
+from aiauv_gym.control.hierarchy import HierarchicalQP, LevelShape
 from aiauv_gym.control.reference import PoseReference
 from aiauv_gym.errors import ConfigurationError, ParameterError
 from aiauv_gym.model import AIAUV
@@ -104,6 +105,7 @@ def test_allocation_stays_in_the_input_box_and_rate_bound(model, cfg, allocation
     pose = model.end_effector_pose(x[: model.n_config])
     _aim(ctrl, pose[:3, 3] + np.array([0.4, -0.3, 0.2]), rot_to_quat(pose[:3, :3]))
     u_prev = np.zeros(model.n_inputs)
+    hqp = HierarchicalQP(model.n_inputs, [LevelShape(1, 0)], u_max, du_max)
     saturated = 0
     for k in range(300):
         step = ctrl.compute(x, k * cfg.control_period)
@@ -112,6 +114,8 @@ def test_allocation_stays_in_the_input_box_and_rate_bound(model, cfg, allocation
         assert np.all(np.abs(u - u_prev) <= du_max + 1e-12)
         lo, hi = allocation_box(u_prev, u_max, du_max)
         np.testing.assert_array_equal(step.qp.lower, lo)
+        # the same box as the unified controllers' QPs
+        np.testing.assert_array_equal(np.stack([lo, hi]), np.stack(hqp.box(u_prev)))
         assert np.all(u >= lo) and np.all(u <= hi)
         saturated += step.qp.saturated
         u_prev = u
