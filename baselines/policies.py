@@ -32,12 +32,13 @@ from aiauv_gym.control.controller import (
     n_task_controller,
     thesis_tasks,
 )
+from aiauv_gym.control.decoupled import decoupled_controller
 from aiauv_gym.control.disturbance import DisturbanceObserver, disturbed_context
 from aiauv_gym.control.tasks import BaseAttitudeTask
 from aiauv_gym.errors import ConfigurationError
 from aiauv_gym.model import AIAUV
 
-KINDS = ("hierarchical", "n_task")
+KINDS = ("hierarchical", "n_task", "decoupled")
 DISTURBANCE_MODES = ("none", "observer", "oracle")
 """What the reference controller's model knows of the ocean: nothing (still water),
 the online estimate, or (for diagnosis only) the env's true current."""
@@ -55,7 +56,9 @@ class ReferencePolicy:
         env: The AIAUV env or VecEnv the policy acts in (possibly wrapped): it is read at
             every step for the state, target, obstacle and previous input, so it must
             be the env whose observations are passed to :meth:`predict`.
-        kind: ``"hierarchical"`` (two levels, (5.81)-(5.82)) or ``"n_task"`` (5.80).
+        kind: ``"hierarchical"`` (two levels, (5.81)-(5.82)), ``"n_task"`` (5.80) or
+            ``"decoupled"`` (the kinematic / velocity / allocation baseline of
+            :mod:`aiauv_gym.control.decoupled`, same tasks and priorities).
         hold_base: Regulate the base to where it was at the episode start (the
             lower-priority base-position task); otherwise the task follows the base.
         disturbance: One of :data:`DISTURBANCE_MODES`: ``"none"`` (default; the
@@ -89,6 +92,10 @@ class ReferencePolicy:
     ):
         if kind not in KINDS:
             raise ConfigurationError(f"kind must be one of {KINDS}, got {kind!r}")
+        if kind == "decoupled" and base_attitude:
+            raise ConfigurationError(
+                "base_attitude=True is for the QP controllers, not 'decoupled'"
+            )
         if disturbance not in DISTURBANCE_MODES:
             raise ConfigurationError(
                 f"disturbance must be one of {DISTURBANCE_MODES}, got {disturbance!r}"
@@ -146,6 +153,11 @@ class ReferencePolicy:
 
     def _controller(self, obstacle: tuple[np.ndarray, float]):
         tasks = thesis_tasks(self.model, obstacles=[obstacle], gains=self.gains)
+        if self.kind == "decoupled":
+            ctrl = decoupled_controller(
+                self.model, tasks, du_max=self.du_max, control_period=self.dt
+            )
+            return tasks, ctrl, None
         if not self.base_attitude:
             build = hierarchical_controller if self.kind == "hierarchical" else n_task_controller
             return tasks, build(self.model, tasks, du_max=self.du_max), None

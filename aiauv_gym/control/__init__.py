@@ -1,5 +1,8 @@
 """CLF-ECBF QP control: tasks, barriers, the QP layer, the hierarchy and controllers.
 
+Also the decoupled baseline (kinematic task priority, velocity loop, allocation) of
+:mod:`aiauv_gym.control.decoupled`.
+
 The controller never imports the environments.
 """
 
@@ -12,6 +15,11 @@ from aiauv_gym.control.controller import (
     hierarchical_controller,
     n_task_controller,
     thesis_tasks,
+)
+from aiauv_gym.control.decoupled import (
+    DecoupledController,
+    DecoupledResult,
+    decoupled_controller,
 )
 from aiauv_gym.control.disturbance import (
     DisturbanceEstimate,
@@ -39,6 +47,8 @@ __all__ = [
     "CLFECBFController",
     "CLFRow",
     "ControlStep",
+    "DecoupledController",
+    "DecoupledResult",
     "DisturbanceEstimate",
     "DisturbanceObserver",
     "HardBarrierLevel",
@@ -53,6 +63,7 @@ __all__ = [
     "ThesisGains",
     "ThesisTasks",
     "ThirdOrderReference",
+    "decoupled_controller",
     "disturbed_context",
     "hierarchical_controller",
     "n_task_controller",

@@ -112,6 +112,10 @@ class CLFECBFController:
             for the lower levels, which the exact rows together with the barrier rows
             carried at their values (3.64) leave almost none (the base then drifts
             while it could be held). 0 by default; 1e-4 in ``hierarchical_controller``.
+        carry_barriers: How a level's barrier rows are carried to the levels below
+            (:class:`~aiauv_gym.control.hierarchy.HierarchicalQP`): ``"value"``
+            (default, thesis (3.64)) or ``"bound"`` (their own bound, as in HQP; the
+            packaged scenario's, docs/controller.md choice 9).
     """
 
     def __init__(
@@ -129,6 +133,7 @@ class CLFECBFController:
         conditioning: str = "none",
         conditioning_kappa: float = 1e-4,
         condition_levels: str = "last",
+        carry_barriers: str = "value",
     ) -> None:
         if not levels or any(len(level) == 0 for level in levels):
             raise ConfigurationError("need at least one level and no empty level")
@@ -171,6 +176,7 @@ class CLFECBFController:
             backend=backend,
             raise_on_failure=raise_on_failure,
             output_tol=output_tol,
+            carry_barriers=carry_barriers,
         )
         self.u_prev = np.zeros(model.n_inputs)
 
@@ -439,7 +445,8 @@ def hierarchical_controller(
 
     Keyword arguments go to :class:`CLFECBFController`; :data:`RECOMMENDED` and
     ``preserve="outputs"`` with ``output_tol=1e-4`` fill those not given (pass
-    ``preserve="clf"`` for the thesis's literal carried rows).
+    ``preserve="clf"`` for the thesis's literal carried rows; ``carry_barriers="bound"``
+    is the packaged scenario's, docs/controller.md choice 9).
     """
     kwargs = {**RECOMMENDED, "preserve": "outputs", "output_tol": 1e-4, **kwargs}
     level1 = [*tasks.barriers, tasks.ee_position, tasks.ee_attitude]
