@@ -91,6 +91,7 @@ from aiauv_gym.wrappers.certificate import (
     BackupCertifier,
 )
 from aiauv_gym.wrappers.interface import check_filterable
+from aiauv_gym.wrappers.robust import RobustCertifier, RobustSpec
 
 MODES = ("single", "hierarchical")
 BARRIER_MODELS = ("rate_aware", "ecbf")
@@ -161,6 +162,7 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
         max_rollout_steps: int = DEFAULT_MAX_STEPS,
         correction_penalty: float = 0.0,
         record_timing: bool = False,
+        robust: bool | RobustSpec = False,
     ) -> None:
         gym.utils.RecordConstructorArgs.__init__(
             self,
@@ -178,6 +180,7 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
             max_rollout_steps=max_rollout_steps,
             correction_penalty=correction_penalty,
             record_timing=record_timing,
+            robust=robust,
         )
         gym.Wrapper.__init__(self, env)
         base = check_filterable(env.unwrapped)
@@ -216,7 +219,22 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self.certifier = BackupCertifier(
             base, self.margins, float(brake_rate), float(tail_factor), int(max_rollout_steps)
         )
+        self._robust: RobustCertifier | None = None
+        if robust is not False and robust is not None:
+            spec = robust if isinstance(robust, RobustSpec) else RobustSpec()
+            if not (robust is True or isinstance(robust, RobustSpec)):
+                raise ConfigurationError(f"robust must be a bool or a RobustSpec, got {robust!r}")
+            self._robust = RobustCertifier(
+                base,
+                spec,
+                self.margins,
+                float(brake_rate),
+                float(tail_factor),
+                int(max_rollout_steps),
+            )
+            self.certifier = self._robust
         self.last_filter_time_s = 0.0
+        self.last_estimator_time_s = 0.0
         self._floor: np.ndarray | None = None
         self._prediction: tuple | None = None  # (x, u, model state after the period)
         self._qp: HierarchicalQP | None = None
@@ -245,6 +263,8 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
         base = self.env.unwrapped
         self.certifier.set_safe_set(base.safe_set)
         self._floor = None
+        if self._robust is not None:
+            return self._robust_reset(obs, info, kwargs)
         start = self.certifier.certify(
             base.state, self.certifier.brake(base.state, base.last_input)
         )
@@ -272,6 +292,7 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
         base.set_next_input(u_safe)
         if self._prediction is not None:  # the env need not integrate this period again
             self.certifier.share_prediction(base.plant, *self._prediction)
+        x_before = base.feedback_state if self._robust is not None else None
         obs, reward, terminated, truncated, info = self.env.step(proposed)
         if "safety" in info:  # the env's own layer (task mode's QP): kept beside ours
             info["task_safety"] = info.pop("safety")
@@ -296,6 +317,8 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
             "barriers": info["barriers"],
             "min_barrier": info["min_barrier"],
         }
+        if self._robust is not None:
+            safety.update(self._robust_observe(x_before, u_safe))
         if self.record_timing:
             safety["filter_time_s"] = self.last_filter_time_s
         if self.correction_penalty > 0:
@@ -360,6 +383,48 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
             if result.ok:  # safe unless another disturbance comes first
                 return self._decision(brake, 4, result, rollouts, qp_status)
         return self._decision(brake, 5, result, rollouts, qp_status)
+
+    # ------------------------------------------------------------ robust
+    def _robust_reset(self, obs, info, kwargs: dict, tries: int = 100):
+        """Resample the start until it is certified under the stated bounds.
+
+        Each new start is the env's next draw (``reset`` without the seed, the same
+        options), so a seed still fixes the episode.
+
+        Raises:
+            ConfigurationError: If no start among ``tries`` draws (or a given
+                ``options["state"]``) is certified.
+        """
+        base = self.env.unwrapped
+        robust = self._robust
+        again = {k: v for k, v in kwargs.items() if k != "seed"}
+        fixed = "state" in (kwargs.get("options") or {})
+        for attempt in range(tries):
+            robust.reset()
+            robust.set_safe_set(base.safe_set)
+            start = robust.certify_start(base.feedback_state, base.last_input)
+            if start.ok:
+                self._resets = attempt
+                robust.viability(base.feedback_state)
+                return obs, info
+            if fixed:
+                break
+            obs, info = self.env.reset(**again)
+        raise ConfigurationError(
+            "SafetyFilter(robust=...): no start certified under the stated bounds "
+            f"(last rollout: {start.reason}, lowest h - margin {start.min_barrier:+.4f})"
+        )
+
+    def _robust_observe(self, x_before: np.ndarray, u: np.ndarray) -> dict[str, Any]:
+        """Feed the estimator one period; check viability at the new state; report."""
+        base = self.env.unwrapped
+        robust = self._robust
+        t0 = time.perf_counter()
+        robust.observe(x_before, u, base.feedback_state)
+        self.last_estimator_time_s = time.perf_counter() - t0
+        viable = robust.viability(base.feedback_state)
+        self._n_nonviable += int(not viable)
+        return robust.info()
 
     def _step_margins(self, x: np.ndarray) -> np.ndarray:
         """This step's margins: :meth:`_margin_floor` of the barrier values at x.
@@ -502,6 +567,7 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self._min_h = np.inf
         self._corr = 0.0
         self._rollouts = 0
+        self._n_nonviable = 0
 
     def _update_summary(self, safety: dict[str, Any], info: dict[str, Any]) -> None:
         self._n += 1
@@ -531,6 +597,7 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
             "min_barrier": float(self._min_h),
             "violations": self._n_viol,
             "mean_rollouts": self._rollouts / n,
+            **({"non_viable_steps": self._n_nonviable} if self._robust is not None else {}),
         }
 
 

@@ -1,0 +1,737 @@
+r"""Robust certificate: station keeping against an estimated current, with computed margins.
+
+:class:`~aiauv_gym.wrappers.SafetyFilter` with ``robust=True`` (or a
+:class:`RobustSpec`) certifies with this module instead of the still-water brake of
+:mod:`aiauv_gym.wrappers.certificate`. Three changes (``docs/safety.md``, "The robust
+filter"):
+
+1. **The model knows the water.** A
+   :class:`~aiauv_gym.control.disturbance.DisturbanceObserver` runs on (feedback state,
+   applied input, next feedback state) every step; the rollout predicts with
+   :meth:`PlantSpec.with_current` of its estimate ``v_hat``.
+2. **The backup holds station against the current.** Instead of braking relative to
+   still water, the backup cancels the model's whole bias at the current and injects
+   damping on the *ground-frame* generalised velocity,
+
+   .. math::
+
+       u_s = \operatorname{clip}_{box(u_{prev})}\Big(B^+\big(n(x; \hat v_c) - K M \zeta\big)\Big),
+       \qquad B^+ = B^\top (B B^\top)^{-1},
+
+   so that, while unclipped, ``M zeta_dot = B u_s - n = -K M zeta``: the model's
+   generalised velocity decays exactly as ``zeta(t) = zeta_0 e^{-K t}``. Rest is zero
+   ground velocity, held by the input that cancels the drag, ``B^+ n(x, 0; v_hat)``.
+   The tail bound of the brake holds unchanged for this equilibrium: with
+   ``||zeta(t)||_M`` decaying at rate K (to first order in the change of M), a barrier
+   moves at most ``q_i sqrt(2E)/K`` after the rollout (``tail_factor`` on top).
+3. **Margins are computed, not set.** The plant's generalised velocity obeys
+   ``zeta_dot = -K zeta + M^{-1} Delta f`` under the same feedback (evaluated at the
+   plant's own state), with ``Delta f`` the force the model misses: from the current's
+   estimation error (``S delta_v``, ``S`` the acceleration sensitivity to the current,
+   by finite differences of the model), its drift over the horizon (``current_rate``)
+   and parameter mismatch (a fraction ``mismatch`` of the inertial, damping and thrust
+   terms). Per degree of freedom the prediction error then obeys
+   ``eps_dot = -K eps + a(t)`` (open loop, no contraction, in the candidate's first
+   period), which integrates in closed form to a configuration error ``e_q(t)``
+   (:func:`error_tube`); a sensor-noise bound enters as its initial value. Each
+   barrier's margin along the rollout is its Lipschitz bound times ``e_q(t)``
+   (:func:`barrier_lipschitz`): the tube of states the plant may be in, around the
+   prediction. It shrinks as the estimate converges.
+
+**Viability.** :func:`hold_input` is the least-norm input that cancels the bias at rest
+in the estimated current; where it leaves the input box, a bounded least squares
+(:func:`scipy.optimize.lsq_linear`) looks for any input in the box that does; if none
+does, no controller can hold station and the filter says so
+(``info["safety"]["viable"] = False``, counted per episode).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numba import njit
+from scipy.optimize import lsq_linear
+
+from aiauv_gym.control.input_box import box_interval
+from aiauv_gym.control.plant import PlantSpec
+from aiauv_gym.control.safe_set import SafeSet
+from aiauv_gym.errors import ConfigurationError
+from aiauv_gym.model import actuation as act
+from aiauv_gym.model import dynamics as dyn
+from aiauv_gym.model import integrators as integ
+from aiauv_gym.model import packed
+from aiauv_gym.wrappers.certificate import (
+    _REASONS,
+    Certificate,
+    _actuation_ws,
+    _barriers_ws,
+    _cert_workspace,
+    _tail_holds_ws,
+    predict,
+)
+
+_JIT = {"cache": True, "nogil": True}
+
+DEFAULT_OBSERVER = {"bound_window_s": 1.0}
+"""Observer settings of the robust filter: the drift part of the current's error bound
+remembers 1 s (the estimator's own default, 5 s, keeps its convergence transient in
+the bound for 5 s after it is over)."""
+
+
+@dataclass(frozen=True)
+class RobustSpec:
+    """The disturbance class the robust certificate covers (defaults: the "ocean" train split).
+
+    Attributes:
+        current_speed: Largest current speed [m/s] (the ``"ocean"`` train split draws
+            0-0.3 m/s).
+        current_rate: Largest rate of change of the current [m/s^2] over a rollout (a
+            Gauss-Markov current of 0.02 m/s std and 100 s correlation time moves by
+            about 0.003 m/s per second; 0.005 covers it at about 1.7 sigma).
+        mismatch: Largest relative error of the model's mass, added mass, damping and
+            thruster gains (0.2: +-20 %).
+        noise_std: Standard deviation per state entry [the entry's unit] of the sensed
+            state the filter acts on, shape (29,) or ``None`` for the env's own (its
+            ``observation_noise`` scaled by the randomisation, zero without noise).
+        noise_sigmas: The noise bound is ``noise_sigmas * noise_std`` per entry.
+        lipschitz_factor: Factor (>= 1) on the first-order Lipschitz bounds of the
+            actuation index.
+        hold_time: Time [s] after the end of a rollout that its terminal check covers:
+            the plant may drift from the held station by the error tube that long
+            (the next steps' certificates, with a better estimate, take over).
+        observer: Keyword arguments of the
+            :class:`~aiauv_gym.control.disturbance.DisturbanceObserver`.
+    """
+
+    current_speed: float = 0.3
+    current_rate: float = 0.005
+    mismatch: float = 0.2
+    noise_std: Any = None
+    noise_sigmas: float = 3.0
+    lipschitz_factor: float = 1.5
+    hold_time: float = 1.0
+    observer: Any = None
+
+    def __post_init__(self) -> None:
+        for name in ("current_speed", "current_rate", "mismatch", "noise_sigmas", "hold_time"):
+            value = float(getattr(self, name))
+            if not (value >= 0 and math.isfinite(value)):
+                raise ConfigurationError(f"RobustSpec.{name} must be finite and >= 0, got {value}")
+        if not self.mismatch < 1:
+            raise ConfigurationError(f"RobustSpec.mismatch must be < 1, got {self.mismatch}")
+        if not (self.lipschitz_factor >= 1 and math.isfinite(self.lipschitz_factor)):
+            raise ConfigurationError(
+                f"RobustSpec.lipschitz_factor must be >= 1, got {self.lipschitz_factor}"
+            )
+
+
+# ------------------------------------------------------------------ kernels
+@njit(**_JIT)
+def _station_ws(
+    x: np.ndarray,
+    pk: tuple,
+    ws: tuple,
+    cws: tuple,
+    gain: float,
+    u_prev: np.ndarray,
+    du_max: float,
+    u_max: float,
+    bias: np.ndarray,
+    u: np.ndarray,
+):
+    """The station-keeping backup into ``u`` from the terms in ``ws``/``cws`` at x.
+
+    ``B^+ (n(x) - K M zeta)`` clipped into the box around ``u_prev``; returns
+    ``(unclipped, energy)`` with the kinetic energy 0.5 zeta^T M zeta [J] (ground
+    frame). ``u`` must not alias ``u_prev``.
+    """
+    n = pk[packed.AXES].shape[0]
+    nd = 6 + n
+    m_mat, b = ws[dyn.WS_M], ws[dyn.WS_B]
+    vec = cws[2]
+    mz, tau, y = vec[0], vec[1], vec[2]
+    zeta = x[7 + n :]
+    dyn.bias_ws(pk, ws, bias)
+    energy = 0.0
+    for i in range(nd):
+        acc = 0.0
+        for j in range(nd):
+            acc += m_mat[i, j] * zeta[j]
+        mz[i] = acc
+        energy += zeta[i] * acc
+    energy *= 0.5
+    for i in range(nd):
+        tau[i] = bias[i] - gain * mz[i]
+    if cws[4][0] == 1:
+        dyn.cho_solve_into(cws[1], tau, y)
+    else:
+        y[:] = np.linalg.solve(cws[0], tau)
+    unclipped = True
+    for j in range(u.shape[0]):
+        acc = 0.0
+        for i in range(nd):
+            acc += b[i, j] * y[i]
+        lo, hi = box_interval(u_prev[j], du_max, u_max)
+        if acc < lo:
+            acc = lo
+            unclipped = False
+        elif acc > hi:
+            acc = hi
+            unclipped = False
+        u[j] = acc
+    return unclipped, energy
+
+
+@njit(**_JIT)
+def station_input(
+    x: np.ndarray, pk: tuple, gain: float, u_prev: np.ndarray, du_max: float, u_max: float
+):
+    """The station-keeping backup at x after ``u_prev``: ``(u, unclipped, energy)``.
+
+    The rollout's own arithmetic (bit for bit its backup at the same state).
+    """
+    ws = dyn.make_workspace(pk)
+    cws = _cert_workspace(pk)
+    dyn.assemble_ws(x, pk, ws)
+    dyn.jacobians_ws(pk, ws)
+    _actuation_ws(pk, ws, cws)
+    u = np.empty(u_prev.shape[0])
+    bias = np.empty(6 + pk[packed.AXES].shape[0])
+    unclipped, energy = _station_ws(x, pk, ws, cws, gain, u_prev, du_max, u_max, bias, u)
+    return u, unclipped, energy
+
+
+@njit(**_JIT)
+def hold_terms(x: np.ndarray, pk: tuple):
+    """``(B, n(x, 0), M)`` at x with the velocity set to zero, in pk's current.
+
+    ``n(x, 0)`` is the bias at rest relative to the ground: the drag of the current and
+    the restoring forces, the generalised force an input must cancel to hold station.
+    """
+    n = pk[packed.AXES].shape[0]
+    xr = x.copy()
+    xr[7 + n :] = 0.0
+    ws = dyn.make_workspace(pk)
+    cws = _cert_workspace(pk)
+    dyn.assemble_ws(xr, pk, ws)
+    dyn.jacobians_ws(pk, ws)
+    _actuation_ws(pk, ws, cws)
+    bias = np.empty(6 + n)
+    dyn.bias_ws(pk, ws, bias)
+    return ws[dyn.WS_B].copy(), bias, ws[dyn.WS_M].copy()
+
+
+@njit(**_JIT)
+def station_rollout(
+    x0: np.ndarray,
+    u0: np.ndarray,
+    plant: tuple,
+    safe_set: tuple,
+    margins: np.ndarray,
+    terminal: np.ndarray,
+    backup: tuple,
+    plan: np.ndarray,
+    period_min: np.ndarray,
+    states: np.ndarray,
+):
+    """Apply ``u0`` for one period, then the station-keeping backup until the tail holds.
+
+    The arguments and outputs of :func:`aiauv_gym.wrappers.certificate.rollout`, but
+    ``margins`` has one row per period (shape (max_steps, k + 1 + 2n): the margins grow
+    along the rollout with the error tube), the tail bound at the end of period s is
+    checked against ``terminal[s]`` (the tube ``hold_time`` later) and the backup is
+    :func:`station_input`'s.
+
+    Returns ``(code, min_margin, steps)``: code 0 certified, 1 barrier, 2 horizon,
+    3 diverged.
+    """
+    dt, n_sub, method, pk, u_max, du_max = plant
+    gain, tail_factor, max_steps = backup
+    ee_offset = safe_set[0]
+    nb = margins.shape[1]
+    k = safe_set[1].shape[0]
+    h = dt / n_sub
+    ws = dyn.make_workspace(pk)
+    cws = _cert_workspace(pk)
+    vals = np.empty(nb)
+    gaps = np.empty(nb)
+    bias = np.empty(6 + pk[packed.AXES].shape[0])
+    x = x0.copy()
+    xn = np.empty(x.shape[0])
+    u = u0.copy()
+    u_next = np.empty(u.shape[0])
+    dyn.assemble_ws(x, pk, ws)
+    dyn.factor_ws(ws)
+    lowest = np.inf
+    for step in range(max_steps):
+        plan[step, :] = u
+        period = np.inf
+        for _ in range(n_sub):
+            integ.substep_ws(x, u, h, method, pk, ws, xn, True)
+            x, xn = xn, x
+            for i in range(x.shape[0]):
+                if not math.isfinite(x[i]):
+                    period_min[step] = period
+                    return 3, lowest, step + 1
+            dyn.assemble_ws(x, pk, ws)
+            dyn.factor_ws(ws)
+            dyn.jacobians_ws(pk, ws)
+            _barriers_ws(x, pk, ws, cws, safe_set, vals)
+            for i in range(nb):
+                gap = vals[i] - margins[step, i]
+                if gap < period:
+                    period = gap
+            if period < lowest:
+                lowest = period
+            if lowest < 0.0:
+                period_min[step] = period
+                return 1, lowest, step + 1
+        period_min[step] = period
+        states[step, :] = x
+        unclipped, energy = _station_ws(x, pk, ws, cws, gain, u, du_max, u_max, bias, u_next)
+        if unclipped:
+            scale = tail_factor * math.sqrt(2.0 * max(energy, 0.0)) / gain
+            for i in range(nb):
+                gaps[i] = vals[i] - terminal[step, i]
+            if _tail_holds_ws(x, pk, ws, cws, ee_offset, gaps, k, scale):
+                return 0, lowest, step + 1
+        u, u_next = u_next, u
+    return 2, lowest, max_steps
+
+
+# ------------------------------------------------------------ error tube
+def error_tube(
+    dt: float,
+    steps: int,
+    gain: float,
+    e_q0: np.ndarray,
+    e_z0: np.ndarray,
+    a_first: np.ndarray,
+    a_const: np.ndarray,
+    a_decay: np.ndarray,
+    a_rate: np.ndarray,
+    signed: bool = False,
+) -> np.ndarray:
+    r"""Bound on the configuration error of the plant around the rollout, per period end.
+
+    Per degree of freedom (all arrays shape (6+n,), units of zeta and its rate):
+    in the first period (the candidate held, no feedback) ``eps_dot <= a_first``; after
+    it, under the backup's exact damping, ``eps_dot = -K eps + a(t)`` with
+    ``a(t) = a_const + a_decay e^{-K s} + a_rate (dt + s)`` (s the time since the first
+    period). The configuration error is the integral of the velocity error, from
+    ``e_q0``; closed forms, no integration error.
+
+    With ``signed=True`` the inputs may have either sign and the signed error is
+    returned (the response is linear in them); otherwise they are bounds (>= 0).
+
+    Returns:
+        ``e_q`` at the end of each period. Shape (steps, 6+n); for bounds
+        nondecreasing in time, so each row bounds the error inside its period.
+    """
+    out = np.empty((steps, e_q0.shape[0]))
+    k = float(gain)
+    ez1 = e_z0 + a_first * dt
+    eq1 = e_q0 + e_z0 * dt + 0.5 * a_first * dt * dt
+    out[0] = eq1
+    s = dt * np.arange(1, steps)
+    ex = np.exp(-k * s)[:, None]
+    s = s[:, None]
+    # velocity error eps(s) = ez1 e + a_c (1-e)/K + a_d s e + a_r [(dt + s)/K - ...]
+    int_free = ez1 * (1.0 - ex) / k
+    int_const = a_const / k * (s - (1.0 - ex) / k)
+    int_decay = a_decay * (1.0 - ex * (1.0 + k * s)) / (k * k)
+    # a_r (dt + s) forcing from rest: eps = a_r[(dt+s)/K - 1/K^2 - (dt/K - 1/K^2) e^{-Ks}]
+    c0 = dt / k - 1.0 / (k * k)
+    int_rate = a_rate * ((dt * s + 0.5 * s * s) / k - s / (k * k) - c0 * (1.0 - ex) / k)
+    if signed:
+        out[1:] = eq1 + int_free + int_const + int_decay + int_rate
+        return out
+    out[1:] = eq1 + int_free + int_const + int_decay + np.maximum(int_rate, 0.0)
+    return np.maximum.accumulate(out, axis=0)
+
+
+def barrier_lipschitz(plant: PlantSpec, safe_set: SafeSet, theta: np.ndarray, factor: float):
+    """Per barrier, the weights ``w`` of ``|dh| <= w . |dq|`` for a configuration error dq.
+
+    ``dq`` per generalised coordinate (base position [m], base attitude [rad], joints
+    [rad]). Obstacle: ``|dp_e| <= ||dq_pos|| + r_0 ||dq_att|| + sum_j r_j |dq_j|`` with
+    ``r_j`` the longest distance from joint j (r_0: the base origin) to the end
+    effector (the sum of the link lengths after it and the tool offset), valid in every
+    configuration; obstacles take the sum of the three position and attitude entries
+    (``||.||_2 <= ||.||_1``). Joint limits: 1 on their joint. Actuation index:
+    ``factor * |d det G / d theta_j|`` at ``theta`` (first order).
+
+    Returns:
+        Shape (k + 1 + 2n, 6 + n).
+    """
+    pk = plant.params
+    lengths = np.asarray(pk[packed.LENGTHS], dtype=np.float64)
+    n = plant.n_joints
+    k = safe_set.kernel_args().as_tuple()[1].shape[0]
+    # distance from the base origin / joint j to the tool, bounded by the links after
+    # it and the tool offset (an over-bound wherever the frames sit on their links)
+    after = np.cumsum(lengths[::-1])[::-1]  # after[j] = sum of lengths[j:]
+    reach = np.array([after[min(j, after.shape[0] - 1)] for j in range(n + 1)])
+    reach += plant.ee_offset
+    w = np.zeros((k + 1 + 2 * n, 6 + n))
+    w[:k, :3] = 1.0
+    w[:k, 3:6] = reach[0]
+    w[:k, 6:] = reach[1:]
+    grad = act.actuation_index_gradient(pk, np.asarray(theta, dtype=np.float64))
+    w[k, 6:] = factor * np.abs(grad)
+    for j in range(n):
+        w[k + 1 + j, 6 + j] = 1.0
+        w[k + 1 + n + j, 6 + j] = 1.0
+    return w
+
+
+def hold_input(plant: PlantSpec, x: np.ndarray) -> tuple[np.ndarray, bool]:
+    """The input that holds station at x in the plant's current, and whether one exists.
+
+    The least-norm ``u`` with ``B u = n(x, 0)`` (rest relative to the ground); where it
+    leaves the input box, the bounded least squares over the box (SciPy's
+    ``lsq_linear``) decides: viable when its residual is below 1e-6 of the bias.
+
+    Returns:
+        ``(u, viable)``; u shape (m,) [N, N m].
+    """
+    b, bias, _ = hold_terms(np.asarray(x, dtype=np.float64), plant.params)
+    u = np.linalg.lstsq(b, bias, rcond=None)[0]
+    u_max = plant.u_max
+    if np.max(np.abs(u)) <= u_max:
+        return u, True
+    res = lsq_linear(b, bias, bounds=(-u_max, u_max))
+    miss = float(np.linalg.norm(b @ res.x - bias))
+    return res.x, miss <= 1e-6 * max(float(np.linalg.norm(bias)), 1.0)
+
+
+# ------------------------------------------------------------ certifier
+class RobustCertifier:
+    """Certify inputs with the station-keeping backup in the estimated current.
+
+    Duck-types :class:`~aiauv_gym.wrappers.certificate.BackupCertifier` for
+    :class:`~aiauv_gym.wrappers.SafetyFilter` (``certify``, ``brake``, ``continuation``,
+    ``margins``, ``barrier_values``, ``share_prediction``, ``set_safe_set``,
+    ``set_obstacles``); :meth:`observe` feeds the estimator, :meth:`info` reports.
+
+    Args:
+        env: The unwrapped AIAUV env (its plant spec, safe set, model, ocean).
+        spec: The disturbance bounds.
+        margins: Base margins by kind (as the still-water certifier's), under the tube.
+        brake_rate: K [1/s] of the station-keeping backup.
+        tail_factor: Safety factor of the tail bound.
+        max_steps: Longest rollout [control periods].
+    """
+
+    def __init__(
+        self,
+        env,
+        spec: RobustSpec,
+        margins: dict[str, float] | None,
+        brake_rate: float,
+        tail_factor: float,
+        max_steps: int,
+    ) -> None:
+        from aiauv_gym.control.disturbance import DisturbanceObserver
+
+        self.spec = spec
+        self.nominal = env.plant_spec
+        self.brake_rate = float(brake_rate)
+        self.tail_factor = float(tail_factor)
+        self.max_steps = int(max_steps)
+        self._margin_by_kind = {} if margins is None else dict(margins)
+        kwargs = dict(DEFAULT_OBSERVER)
+        kwargs.update({} if spec.observer is None else dict(spec.observer))
+        self.observer = DisturbanceObserver(env.model, self.nominal.dt, **kwargs)
+        self._env = env
+        m, ns = self.nominal.n_inputs, self.nominal.n_state
+        self._plan = np.zeros((self.max_steps, m))
+        self._period_min = np.zeros(self.max_steps)
+        self._states = np.zeros((self.max_steps, ns))
+        self.set_safe_set(env.safe_set)
+        self.reset()
+
+    # ------------------------------------------------------------ state
+    def reset(self) -> None:
+        """New episode: the estimator starts over (current 0, bound the spec's speed)."""
+        self.observer.reset()
+        self._set_current(np.zeros(3), self.spec.current_speed)
+        self._viable = True
+        self._noise = self._noise_bound()
+
+    def _noise_bound(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per-DOF bounds on the sensed configuration and velocity error (e_q0, e_z0)."""
+        n = self.nominal.n_joints
+        std = self.spec.noise_std
+        if std is None:
+            ocean = self._env.ocean
+            std = getattr(ocean, "_std", None)
+            if std is None or self._env.ocean.feedback != "estimated":
+                std = np.zeros(self.nominal.n_state)
+        std = self.spec.noise_sigmas * np.asarray(std, dtype=np.float64)
+        e_q = np.zeros(6 + n)
+        e_q[:3] = std[:3]
+        e_q[3:6] = 2.0 * np.max(std[3:7])  # a quaternion error of e is an angle of 2 e
+        e_q[6:] = std[7 : 7 + n]
+        return e_q, std[7 + n :].copy()
+
+    def _set_current(self, v_hat: np.ndarray, bound: float) -> None:
+        self.current = np.asarray(v_hat, dtype=np.float64).copy()
+        self.current_bound = float(bound)
+        self.plant = self.nominal.with_current(self.current)
+        self._plant_args = self.plant.kernel_args()
+        self._pk = self.plant.params
+
+    def observe(self, x: np.ndarray, u: np.ndarray, x_next: np.ndarray) -> None:
+        """One control period of (feedback state, applied input, next feedback state)."""
+        est = self.observer.update(x, u, x_next)
+        speed = float(np.linalg.norm(est.current))
+        if speed > self.spec.current_speed:  # outside the class: keep the estimate, say so
+            bound = est.current_bound
+        else:  # |v_c| <= current_speed, so |v_c - v_hat| <= current_speed + |v_hat|
+            bound = min(est.current_bound, self.spec.current_speed + speed)
+        self._set_current(est.current, bound)
+
+    def viability(self, x: np.ndarray) -> bool:
+        """Whether an input in the box holds station at x in the estimated current."""
+        _, ok = hold_input(self.plant, x)
+        self._viable = ok
+        return ok
+
+    def info(self) -> dict[str, Any]:
+        """What ``info["safety"]`` gains with ``robust=True``."""
+        return {
+            "current_estimate": self.current.copy(),
+            "current_bound": self.current_bound,
+            "viable": self._viable,
+        }
+
+    # ----------------------------------------------------- safe set API
+    def set_safe_set(self, safe_set: SafeSet) -> None:
+        """Certify against ``safe_set`` from now on."""
+        self.safe_set = safe_set
+        self._set_args = safe_set.kernel_args().as_tuple()
+        self._margins = safe_set.margin_vector(self._margin_by_kind)
+
+    def set_obstacles(self, obstacles, obstacle_margin: float) -> None:
+        """Install other obstacles (centre [m], radius [m]) and their margin [m]."""
+        self.set_safe_set(self.safe_set.with_obstacles(obstacles, obstacle_margin))
+
+    @property
+    def margins(self) -> np.ndarray:
+        """The base margin of every barrier (under the tube), canonical order."""
+        return self._margins.copy()
+
+    def barrier_values(self, x: np.ndarray) -> np.ndarray:
+        """The env's barrier values at x, by the certificate's kernel."""
+        from aiauv_gym.wrappers.certificate import barrier_values
+
+        vals = np.empty(self._margins.shape[0])
+        barrier_values(np.asarray(x, dtype=np.float64), self._pk, self._set_args, vals)
+        return vals
+
+    # --------------------------------------------------------- margins
+    def _state_terms(self, x: np.ndarray) -> dict[str, Any]:
+        """What the tube needs at x that does not depend on the candidate (cached).
+
+        The current's part of the tube is computed here: per DOF (for the joint and
+        actuation-index barriers) and, for the obstacles, as the end effector's own
+        displacement: per axis j of the current error, the signed tube ``E_j(t)`` of
+        the acceleration error ``A_j`` mapped by the end-effector Jacobian, ``P_j(t) =
+        J_p E_j(t)``; for any error of norm <= dv, ``||sum_j d_j P_j|| <=
+        sqrt(sum_j ||P_j||^2)`` (the larger sign per axis).
+        """
+        n = self.nominal.n_joints
+        dv = max(self.current_bound, 1e-6)
+        xr = x.copy()
+        xr[7 + n :] = 0.0
+        b, bias0, m_mat = hold_terms(x, self._pk)
+        minv = np.linalg.inv(m_mat)
+        resp = self._current_response(xr, dv)  # (3, 2, 6+n) signed
+        a_cur = np.sqrt((np.abs(resp).max(axis=1) ** 2).sum(axis=0))
+        rate = self._current_response(xr, 1e-3)
+        a_rate = np.sqrt((np.abs(rate).max(axis=1) ** 2).sum(axis=0)) / 1e-3
+        a_rate *= self.spec.current_rate
+        dt, steps = self.nominal.dt, self._tube_steps()
+        zero = np.zeros(6 + n)
+        jp = self._env.model.end_effector_jacobian(x[7 : 7 + n])[:3]
+        ee2 = np.zeros(steps)
+        for j in range(3):
+            worst = np.zeros(steps)
+            for sgn in range(2):
+                a = resp[j, sgn]
+                e = error_tube(dt, steps, self.brake_rate, zero, zero, a, a, zero, zero, True)
+                worst = np.maximum(worst, np.linalg.norm(e @ jp.T, axis=1))
+            ee2 += worst * worst
+        cur = error_tube(dt, steps, self.brake_rate, zero, zero, a_cur, a_cur, zero, a_rate)
+        w = barrier_lipschitz(self.nominal, self.safe_set, x[7 : 7 + n], self.spec.lipschitz_factor)
+        k = self._set_args[1].shape[0]
+        # obstacles: the end effector's column norms at x (times the factor for the
+        # configuration's change), where smaller than the geometric bound
+        cols = self.spec.lipschitz_factor * np.linalg.norm(jp, axis=0)
+        w[:k] = np.minimum(w[:k], cols[None, :])
+        cur_rows = cur @ w.T
+        cur_rows[:, :k] = np.maximum.accumulate(np.sqrt(ee2))[:, None]
+        # the drift of the current on the obstacles: per DOF through the geometric bound
+        rate_only = error_tube(dt, steps, self.brake_rate, zero, zero, zero, zero, zero, a_rate)
+        cur_rows[:, :k] += rate_only @ w[:k].T
+        return {
+            "minv_b": minv @ b,
+            "hold_signed": minv @ bias0,
+            "lipschitz": w,
+            "current_rows": cur_rows,
+        }
+
+    def _tube_steps(self) -> int:
+        return self.max_steps + int(math.ceil(self.spec.hold_time / self.nominal.dt - 1e-9))
+
+    def _current_response(self, x: np.ndarray, dv: float) -> np.ndarray:
+        """The acceleration errors [m/s^2, rad/s^2] of current errors ``+-dv`` per axis.
+
+        The model's acceleration at x (zero input) at ``v_hat +- dv e_j`` minus at
+        ``v_hat``, by its own one-period prediction (secants, so the quadratic drag's
+        ``D dv^2`` is included). Shape (3, 2, 6+n): axis, sign (+, -), DOF.
+        """
+        n = self.nominal.n_joints
+        dt = self.nominal.dt
+        u = np.zeros(self.nominal.n_inputs)
+        ref = predict(x, u, self._plant_args)[7 + n :]
+        out = np.zeros((3, 2, 6 + n))
+        for j in range(3):
+            for i, sign in enumerate((1.0, -1.0)):
+                d = np.zeros(3)
+                d[j] = sign * dv
+                z = predict(x, u, self.nominal.with_current(self.current + d).kernel_args())
+                out[j, i] = (z[7 + n :] - ref) / dt
+        return out
+
+    def tube(self, x: np.ndarray, u0: np.ndarray, terms: dict | None = None) -> np.ndarray:
+        """Per-period margins a rollout from x with first input u0 adds to the base.
+
+        Rows ``0 .. max_steps - 1`` are the period ends, then as many rows again
+        ``hold_time`` later (the terminal tube). Shape (2 max_steps, k + 1 + 2n):
+        the current's part (:meth:`_state_terms`) plus the Lipschitz weights times the
+        per-DOF tube of the rest, from the accelerations the model may miss:
+        mismatch ``mu`` (``mu / (1 - mu)`` times the inertial, damping and thrust
+        terms: in the first period ``|M^-1 B u0| + |M^-1 n(x, 0)|``, after it
+        ``|M^-1 n(x, 0)|`` (holding) plus ``K |zeta_1|`` decaying at rate K) and the
+        sensor-noise bound as the initial error.
+        """
+        terms = self._state_terms(x) if terms is None else terms
+        n = self.nominal.n_joints
+        mu = self.spec.mismatch / (1.0 - self.spec.mismatch)
+        dt = self.nominal.dt
+        # the input's deviation from holding (the holding force itself is measured:
+        # the estimate of the current is fit to it, its error is the current's part)
+        thrust = np.abs(terms["minv_b"] @ u0 - terms["hold_signed"])
+        zeta1 = np.abs(x[7 + n :]) + thrust * dt
+        e_q0, e_z0 = self._noise
+        steps = self._tube_steps()
+        zero = np.zeros(6 + n)
+        other = error_tube(
+            dt,
+            steps,
+            self.brake_rate,
+            e_q0,
+            e_z0,
+            mu * thrust,
+            zero,
+            2.0 * mu * self.brake_rate * zeta1,
+            zero,
+        )
+        rows = terms["current_rows"] + other @ terms["lipschitz"].T
+        late = steps - self.max_steps
+        return np.concatenate([rows[: self.max_steps], rows[late:]])
+
+    def certify(
+        self, x: np.ndarray, u: np.ndarray, margins: np.ndarray | None = None
+    ) -> Certificate:
+        """Certify ``u`` at x with the station-keeping backup and the tube margins.
+
+        ``margins`` (default :attr:`margins`) is the base under the tube; the
+        candidate-free terms of the tube are computed once per state and estimate.
+        """
+        x = np.asarray(x, dtype=np.float64)
+        u = np.array(u, dtype=np.float64)
+        base = self._margins if margins is None else np.asarray(margins, dtype=np.float64)
+        key = (x.tobytes(), self.current.tobytes(), self.current_bound, id(self.safe_set))
+        # (the cache is keyed by the state, the estimate and the safe set)
+        if getattr(self, "_terms_key", None) != key:
+            self._terms = self._state_terms(x)
+            self._terms_key = key
+        rows = base[None, :] + self.tube(x, u, self._terms)
+        steps = self.max_steps
+        return self.certify_rows(x, u, rows[:steps], rows[steps:])
+
+    def certify_rows(
+        self, x: np.ndarray, u: np.ndarray, rows: np.ndarray, terminal: np.ndarray | None = None
+    ) -> Certificate:
+        """Certify ``u`` at x against explicit per-period margins (and terminal margins)."""
+        rows = np.ascontiguousarray(rows, dtype=np.float64)
+        terminal = rows if terminal is None else np.ascontiguousarray(terminal, dtype=np.float64)
+        code, lowest, steps = station_rollout(
+            np.asarray(x, dtype=np.float64),
+            np.array(u, dtype=np.float64),
+            self._plant_args,
+            self._set_args,
+            rows,
+            terminal,
+            (self.brake_rate, self.tail_factor, self.max_steps),
+            self._plan,
+            self._period_min,
+            self._states,
+        )
+        completed = steps if code in (0, 2) else steps - 1
+        states = self._states[:completed].copy()
+        return Certificate(
+            code == 0,
+            float(lowest),
+            int(steps),
+            _REASONS[code],
+            self._plan[:steps].copy(),
+            self._period_min[:steps].copy(),
+            states[0].copy() if completed else None,
+            states,
+        )
+
+    def continuation(self, x, u_prev, margins=None) -> None:
+        """No plan continuation: the estimate changes between steps (always ``None``)."""
+        return None
+
+    def share_prediction(self, model, x, u, next_state) -> bool:
+        """Never: the certificate's model (estimated current) is not the env's plant."""
+        return False
+
+    def brake(self, x: np.ndarray, u_prev: np.ndarray) -> np.ndarray:
+        """The station-keeping backup input at x after ``u_prev`` (inside the box)."""
+        u, *_ = station_input(
+            np.asarray(x, dtype=np.float64),
+            self._pk,
+            self.brake_rate,
+            np.asarray(u_prev, dtype=np.float64),
+            self.nominal.du_max,
+            self.nominal.u_max,
+        )
+        return u
+
+    def certify_start(self, x: np.ndarray, u_prev: np.ndarray) -> Certificate:
+        """Whether a start is certified for every current the spec allows.
+
+        Before any measurement the estimate is 0 and its error bound the spec's
+        ``current_speed``: the backup from x (after ``u_prev``) must keep the tube.
+        """
+        return self.certify(x, self.brake(x, u_prev))
+
+
+__all__ = [
+    "RobustCertifier",
+    "RobustSpec",
+    "barrier_lipschitz",
+    "error_tube",
+    "hold_input",
+    "station_input",
+    "station_rollout",
+]
