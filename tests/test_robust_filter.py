@@ -1,0 +1,150 @@
+"""SafetyFilter(robust=True): station keeping against the estimated current, computed margins."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from aiauv_gym.errors import ConfigurationError
+from aiauv_gym.model import VehicleParams
+from aiauv_gym.registration import register_envs
+from aiauv_gym.wrappers import SafetyFilter
+from aiauv_gym.wrappers.certificate import predict
+from aiauv_gym.wrappers.falsifier import attack
+from aiauv_gym.wrappers.robust import RobustSpec, error_tube, hold_input, station_input
+
+register_envs()
+REACH = "aiauv_gym/AIAUVReach-v1"
+DIAGONAL = 0.3 * np.array([np.cos(np.pi / 4), np.sin(np.pi / 4), 0.0])
+
+
+def mk(**kw):
+    return gym.make(REACH, action_mode="inputs", **kw)
+
+
+def _mismatch():
+    return VehicleParams.eelume().perturbed(
+        mass=1.2, added_mass=1.2, damping=0.8, thruster_gains=0.8
+    )
+
+
+@pytest.mark.parametrize(
+    "condition", ["current", "mismatch"], ids=["current 0.3 m/s", "mismatch +20 %"]
+)
+@pytest.mark.parametrize("adversary", ["bang_bang", "toward_nearest", "pump"])
+def test_robust_falsifier_subset_finds_no_violation(condition, adversary):
+    kw = {"current": tuple(DIAGONAL)} if condition == "current" else {"plant_params": _mismatch()}
+    env = SafetyFilter(mk(**kw), robust=True)
+    res = attack(env, adversary, range(1), 40, tol=1e-6)
+    assert res["steps"] == 40
+    assert res["violations"] == 0, res
+
+
+def test_the_same_attack_violates_without_robust():
+    """The attack above is real: today's filter crosses a barrier in that current."""
+    env = SafetyFilter(mk(current=tuple(DIAGONAL)))
+    res = attack(env, "toward_nearest", range(2), 60, tol=1e-3)
+    assert res["violations"] > 0
+
+
+def test_start_outside_the_certified_set_is_resampled():
+    raw = mk(current=tuple(DIAGONAL)).unwrapped
+    raw.reset(seed=3)
+    # an obstacle 1 cm outside the env's own reset margin from the end effector
+    p_e = raw.context.ee_position
+    radius = 0.2
+    dist = radius + raw.obstacle_margin + raw.reset_margin + 0.01
+    options = {"obstacles": [(p_e + dist * np.array([1.0, 0.0, 0.0]), radius)]}
+    raw.reset(seed=3, options=options)
+    start = raw.state
+    filt = SafetyFilter(mk(current=tuple(DIAGONAL)), robust=True)
+    filt.reset(seed=3, options=options)
+    base = filt.unwrapped
+    assert not np.array_equal(base.state, start)  # resampled
+    assert filt._robust.certify_start(base.feedback_state, base.last_input).ok
+    # that start itself is refused: with a fixed state there is nothing to resample
+    with pytest.raises(ConfigurationError, match="no start certified"):
+        filt.reset(seed=3, options={**options, "state": start})
+
+
+def test_hold_input_viability_against_the_thruster_limit():
+    env = mk().unwrapped
+    env.reset(seed=0)
+    plant = env.plant_spec
+    x = env.state.copy()
+    x[15:] = 0.0
+    u_slow, ok_slow = hold_input(plant.with_current((0.2, 0.0, 0.0)), x)
+    assert ok_slow and np.max(np.abs(u_slow)) <= plant.u_max
+    _, ok_fast = hold_input(plant.with_current((0.0, 0.0, 0.8)), x)
+    assert not ok_fast  # 0.8 m/s vertical: more drag than 50 N per thruster can cancel
+
+
+def _viability_flags(current, steps):
+    # the start is certified for the stated bounds (0.3 m/s), then the estimate sees
+    # the real current
+    filt = SafetyFilter(mk(current=current), robust=True)
+    filt.reset(seed=0)
+    flags = [
+        filt.step(np.zeros(15, dtype=np.float32))[-1]["safety"]["viable"] for _ in range(steps)
+    ]
+    return flags, filt.episode_summary()
+
+
+def test_viability_flag_fires_in_a_current_the_thrusters_cannot_hold():
+    flags, summary = _viability_flags((0.0, 0.0, 0.8), 60)
+    assert flags[0]  # before the estimate has seen the current
+    assert flags.count(False) > 0 and summary["non_viable_steps"] == flags.count(False)
+    flags, summary = _viability_flags((0.2, 0.0, 0.0), 30)
+    assert all(flags) and summary["non_viable_steps"] == 0
+
+
+def test_station_input_holds_station_in_the_current():
+    """At rest in the model's current, the station-keeping backup keeps it at rest."""
+    env = mk().unwrapped
+    env.reset(seed=1)
+    plant = env.plant_spec.with_current((0.25, -0.1, 0.0))
+    x = env.state.copy()
+    x[15:] = 0.0
+    u_hold, *_ = station_input(x, plant.params, 8.0, np.zeros(15), 1e9, plant.u_max)
+    held = predict(x, u_hold, plant.kernel_args())
+    drift = predict(x, np.zeros(15), plant.kernel_args())
+    assert np.max(np.abs(held[15:])) < 1e-2 * np.max(np.abs(drift[15:]))
+
+
+def test_error_tube_is_the_integral_of_its_differential_inequality():
+    rng = np.random.default_rng(0)
+    nd, dt, steps, k = 4, 0.1, 12, 8.0
+    e_q0, e_z0, a_first, a_c, a_d, a_r = (rng.uniform(0, 1, nd) for _ in range(6))
+    tube = error_tube(dt, steps, k, e_q0, e_z0, a_first, a_c, a_d, a_r)
+    h = 1e-5
+    eq, ez, t = e_q0.copy(), e_z0.copy(), 0.0
+    ref = []
+    for s in range(steps):
+        for _ in range(int(round(dt / h))):
+            if s == 0:
+                dz = a_first
+            else:
+                tau = t - dt
+                dz = -k * ez + a_c + a_d * np.exp(-k * tau) + a_r * (dt + tau)
+            eq = eq + h * ez
+            ez = ez + h * dz
+            t += h
+        ref.append(eq.copy())
+    np.testing.assert_allclose(tube, np.array(ref), rtol=2e-3, atol=1e-7)
+
+
+def test_robust_false_is_todays_filter_bit_for_bit():
+    rng = np.random.default_rng(5)
+    actions = rng.uniform(-1, 1, (30, 15)).astype(np.float32)
+    runs = []
+    for kw in ({}, {"robust": False}):
+        filt = SafetyFilter(mk(), **kw)
+        filt.reset(seed=4)
+        runs.append(np.array([filt.step(a)[-1]["applied_input"] for a in actions]))
+    assert runs[0].tobytes() == runs[1].tobytes()
+
+
+def test_bad_robust_argument_raises():
+    with pytest.raises(ConfigurationError):
+        SafetyFilter(mk(), robust="yes")
+    with pytest.raises(ConfigurationError):
+        RobustSpec(mismatch=1.5)
