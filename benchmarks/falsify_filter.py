@@ -8,12 +8,14 @@ table.
 
     python benchmarks/falsify_filter.py --out runs/falsify            # full search
     python benchmarks/falsify_filter.py --quick                       # a minute
+    python benchmarks/falsify_filter.py --robust --current 0.3 45     # robust=True in a current
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import time
 from pathlib import Path
 
@@ -39,6 +41,10 @@ def main() -> None:
     parser.add_argument("--envs", nargs="*", default=list(ENV_IDS))
     parser.add_argument("--quick", action="store_true", help="2 seeds x 40 steps, no shooting")
     parser.add_argument("--out", type=Path, default=Path("runs/falsify"))
+    parser.add_argument("--robust", action="store_true", help="SafetyFilter(robust=True)")
+    parser.add_argument(
+        "--current", nargs=2, type=float, metavar=("SPEED", "DEG"), help="constant current"
+    )
     args = parser.parse_args()
     if args.quick:
         args.seeds, args.steps = 2, 40
@@ -55,9 +61,13 @@ def main() -> None:
     rows = []
     start = time.perf_counter()
     for env_id, mode, adv, near in tqdm(jobs, desc="falsifier"):
-        env = gym.make(env_id, action_mode="inputs")
+        kwargs = {}
+        if args.current is not None:
+            speed, deg = args.current[0], math.radians(args.current[1])
+            kwargs["current"] = (speed * math.cos(deg), speed * math.sin(deg), 0.0)
+        env = gym.make(env_id, action_mode="inputs", **kwargs)
         if mode != "none":
-            env = SafetyFilter(env, mode=mode)
+            env = SafetyFilter(env, mode=mode, robust=args.robust)
         shoot = adv == "shooting"
         seeds = range(args.shooting_seeds if shoot else args.seeds)
         steps = args.shooting_steps if shoot else args.steps

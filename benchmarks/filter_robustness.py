@@ -7,6 +7,15 @@ Reach episodes; reported are the lowest barrier at the control samples and model
 substeps, violating steps and the intervention rate. Writes JSON and a figure.
 
     python benchmarks/filter_robustness.py --seeds 3 --steps 200 --out runs/robustness
+
+``--robust-suite`` measures ``SafetyFilter(env, robust=True)`` instead: currents in 8
+horizontal directions, a Gauss-Markov current, +-20 % mismatch, a failed thruster,
+sensor noise x1 and x2 and their combinations (inside the stated bounds of
+:class:`~aiauv_gym.wrappers.robust.RobustSpec`), and conditions outside them; a step
+violates when some barrier is below -1e-3 at a control sample or model substep. Writes
+``robust.json`` and ``robust.md`` (the table of ``docs/safety.md``):
+
+    python benchmarks/filter_robustness.py --robust-suite --seeds 2 --steps 80 --out runs/robust
 """
 
 from __future__ import annotations
@@ -27,6 +36,7 @@ from tqdm import tqdm
 import aiauv_gym  # noqa: F401  (registers the ids)
 from aiauv_gym.envs.ocean import DEFAULT_SENSOR_NOISE, ObservationNoise
 from aiauv_gym.model import VehicleParams
+from aiauv_gym.model.current import GaussMarkovCurrent
 from aiauv_gym.wrappers import SafetyFilter
 from aiauv_gym.wrappers.falsifier import KINDS, attack
 from baselines import ReferencePolicy
@@ -58,6 +68,133 @@ def conditions() -> dict[str, dict]:
     }
 
 
+def _direction(deg: float, speed: float = 0.3) -> tuple[float, float, float]:
+    a = np.deg2rad(deg)
+    return (speed * np.cos(a), speed * np.sin(a), 0.0)
+
+
+def robust_conditions() -> dict[str, tuple[bool, dict]]:
+    """``{name: (inside the stated bounds, env kwargs)}`` of the robust suite."""
+    nominal = VehicleParams.eelume()
+    plus = nominal.perturbed(mass=1.2, added_mass=1.2, damping=0.8, thruster_gains=0.8)
+    minus = nominal.perturbed(mass=0.8, added_mass=0.8, damping=1.2, thruster_gains=1.2)
+    failed = nominal.perturbed(failed_thrusters=(2,))
+    noise1 = {"observation_noise": DEFAULT_SENSOR_NOISE, "feedback": "estimated"}
+    noise2 = {
+        "observation_noise": ObservationNoise(
+            std={k: 2.0 * v for k, v in DEFAULT_SENSOR_NOISE.std.items()}
+        ),
+        "feedback": "estimated",
+    }
+    diag = _direction(45.0)
+    out: dict[str, tuple[bool, dict]] = {"still water": (True, {})}
+    for deg in range(0, 360, 45):
+        out[f"current 0.3 m/s at {deg} deg"] = (True, {"current": _direction(deg)})
+    out["Gauss-Markov current (0.2 +- 0.05 m/s)"] = (
+        True,
+        {"current": GaussMarkovCurrent(mean_speed=0.2, speed_std=0.05, speed_bounds=(0, 0.3))},
+    )
+    out["mismatch +20 %"] = (True, {"plant_params": plus})
+    out["mismatch -20 %"] = (True, {"plant_params": minus})
+    out["failed thruster 2"] = (False, {"plant_params": failed})
+    out["noise x1, estimated state"] = (True, noise1)
+    out["noise x2, estimated state"] = (False, noise2)
+    out["current 0.3 + mismatch +20 %"] = (True, {"current": diag, "plant_params": plus})
+    out["current 0.3 + noise x1"] = (True, {"current": diag, **noise1})
+    out["current 0.3 + mismatch -20 % + noise x1"] = (
+        True,
+        {"current": diag, "plant_params": minus, **noise1},
+    )
+    out["ocean (train split)"] = (True, {"randomization": "ocean"})
+    out["current 0.5 m/s"] = (False, {"current": _direction(45.0, 0.5)})
+    out["ocean:eval (all three)"] = (False, {"randomization": "ocean:eval"})
+    return out
+
+
+def robust_suite(args: argparse.Namespace) -> None:
+    """Every robust condition: the reference controller and three adversaries."""
+    seeds = range(args.seeds)
+    rows = []
+    t0 = time.perf_counter()
+    for name, (inside, kwargs) in tqdm(robust_conditions().items(), desc="robust"):
+        row = {"condition": name, "inside_bounds": inside}
+        worst, viol, n, non_nominal, uncert = np.inf, 0, 0, 0, 0
+        for policy in ("reference", "bang_bang", "toward_nearest", "pump"):
+            kwargs = robust_conditions()[name][1]  # fresh (a current model has a state)
+            env = _LastObservation(
+                SafetyFilter(gym.make(ENV, action_mode="inputs", **kwargs), robust=True)
+            )
+            try:
+                if policy == "reference":
+                    res = attack(
+                        env, "reference", seeds, args.steps, tol=1e-3, policy_factory=_Reference
+                    )
+                else:
+                    res = attack(env, policy, seeds, args.steps, tol=1e-3)
+            except Exception as exc:  # a start that cannot be certified, reported
+                row[policy] = {"error": str(exc)}
+                continue
+            low = min(res["min_barrier"][k] for k in KINDS)
+            row[policy] = {"min_barrier": low, "violations": res["violations"]}
+            worst, viol, n = min(worst, low), viol + res["violations"], n + res["steps"]
+            non_nominal += sum(v for k, v in res["rung_counts"].items() if k != "nominal")
+            uncert += res["uncertified"]
+        row.update(
+            min_barrier=worst,
+            violations=viol,
+            steps=n,
+            non_nominal_rate=non_nominal / max(n, 1),
+            uncertified=uncert,
+        )
+        rows.append(row)
+        tqdm.write(json.dumps(row))
+    meta = {"seeds": args.seeds, "steps": args.steps, "wall_s": time.perf_counter() - t0}
+    (args.out / "robust.json").write_text(json.dumps({"rows": rows, **meta}, indent=1))
+    lines = [
+        f"Reach, `SafetyFilter(env, robust=True)` (default `RobustSpec`), {args.seeds} seeded "
+        f"episodes of {args.steps} steps per policy; policies: the reference controller, "
+        "bang_bang, toward_nearest, pump. A violating step has some barrier below -1e-3 "
+        "at a control sample or model substep.",
+        "",
+        "| condition | inside the bounds | min h | violating steps | non-nominal rate | "
+        "uncertified steps |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['condition']} | {'yes' if r['inside_bounds'] else '**no**'} | "
+            f"{r['min_barrier']:+.4f} | {r['violations']} of {r['steps']} | "
+            f"{r['non_nominal_rate']:.2f} | {r['uncertified']} |"
+        )
+    (args.out / "robust.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+class _Reference:
+    """The reference controller as a falsifier policy (one per episode)."""
+
+    def __init__(self) -> None:
+        self.policy = None
+
+    def __call__(self, env: gym.Env, rng: np.random.Generator, k: int) -> np.ndarray:
+        if k == 0 or self.policy is None:
+            self.policy = ReferencePolicy(env, "hierarchical")
+        return self.policy.predict(env.last_obs, deterministic=True)[0]
+
+
+class _LastObservation(gym.Wrapper):
+    """Keeps the last observation for :class:`_Reference` (changes nothing)."""
+
+    def reset(self, **kwargs):
+        self.last_obs, info = self.env.reset(**kwargs)
+        return self.last_obs, info
+
+    def step(self, action):
+        out = self.env.step(action)
+        self.last_obs = out[0]
+        return out
+
+
 def reference_run(env: gym.Env, seeds: range, steps: int) -> dict:
     """The reference controller through ``env``; lowest barrier, violations, interventions."""
     lowest, violations, interventions, total = np.inf, 0, 0, 0
@@ -84,8 +221,12 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--steps", type=int, default=200)
     parser.add_argument("--out", type=Path, default=Path("runs/robustness"))
+    parser.add_argument("--robust-suite", action="store_true", help="measure robust=True")
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
+    if args.robust_suite:
+        robust_suite(args)
+        return
     seeds = range(args.seeds)
     rows = []
     t0 = time.perf_counter()

@@ -215,9 +215,13 @@ def attack(
     steps: int,
     obstacle_near_start: bool = False,
     tol: float = 1e-6,
+    policy_factory: Callable[[], Policy] | None = None,
     **shooting: Any,
 ) -> dict[str, Any]:
     """Run one adversary on ``env`` (filtered or not) for seeded episodes.
+
+    ``policy_factory`` (optional) makes the policy of each episode instead of
+    :func:`make_policy` (``adversary`` then only names it in the result).
 
     Returns:
         ``{"adversary", "episodes", "steps", "min_barrier": {kind: h}, "violations",
@@ -236,7 +240,7 @@ def attack(
     rungs: dict[str, int] = {}
     total = violations = uncertified = 0
     for seed in seeds:
-        policy = make_policy(adversary, **shooting)
+        policy = make_policy(adversary, **shooting) if policy_factory is None else policy_factory()
         rng = np.random.default_rng(10_000 + seed)
         env.reset(seed=seed)
         if obstacle_near_start:
