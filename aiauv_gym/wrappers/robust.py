@@ -552,21 +552,16 @@ class RobustCertifier:
         minv = np.linalg.inv(m_mat)
         resp = self._current_response(xr, dv)  # (3, 2, 6+n) signed
         a_cur = np.sqrt((np.abs(resp).max(axis=1) ** 2).sum(axis=0))
-        rate = self._current_response(xr, 1e-3)
-        a_rate = np.sqrt((np.abs(rate).max(axis=1) ** 2).sum(axis=0)) / 1e-3
-        a_rate *= self.spec.current_rate
-        dt, steps = self.nominal.dt, self._tube_steps()
-        zero = np.zeros(6 + n)
+        # the drift of the current: the secant slope at dv over-bounds the slope at
+        # v_hat for the convex drag, times the rate
+        a_rate = a_cur / dv * self.spec.current_rate
+        prof = self._profiles()  # (6, steps): unit responses, the tube is linear in its inputs
+        held = prof[2] + prof[3]  # a_first = a_const = a: the current's error, held
         jp = self._env.model.end_effector_jacobian(x[7 : 7 + n])[:3]
-        ee2 = np.zeros(steps)
-        for j in range(3):
-            worst = np.zeros(steps)
-            for sgn in range(2):
-                a = resp[j, sgn]
-                e = error_tube(dt, steps, self.brake_rate, zero, zero, a, a, zero, zero, True)
-                worst = np.maximum(worst, np.linalg.norm(e @ jp.T, axis=1))
-            ee2 += worst * worst
-        cur = error_tube(dt, steps, self.brake_rate, zero, zero, a_cur, a_cur, zero, a_rate)
+        # signed tubes E_j(t) = held(t) A_j, so ||J_p E_j(t)|| = |held(t)| ||J_p A_j||
+        axis_norm = np.linalg.norm(resp @ jp.T, axis=2).max(axis=1)  # (3,)
+        ee = np.abs(held) * math.sqrt(float(axis_norm @ axis_norm))
+        cur = np.outer(held, a_cur) + np.outer(prof[5], a_rate)
         w = barrier_lipschitz(self.nominal, self.safe_set, x[7 : 7 + n], self.spec.lipschitz_factor)
         k = self._set_args[1].shape[0]
         # obstacles: the end effector's column norms at x (times the factor for the
@@ -574,16 +569,29 @@ class RobustCertifier:
         cols = self.spec.lipschitz_factor * np.linalg.norm(jp, axis=0)
         w[:k] = np.minimum(w[:k], cols[None, :])
         cur_rows = cur @ w.T
-        cur_rows[:, :k] = np.maximum.accumulate(np.sqrt(ee2))[:, None]
-        # the drift of the current on the obstacles: per DOF through the geometric bound
-        rate_only = error_tube(dt, steps, self.brake_rate, zero, zero, zero, zero, zero, a_rate)
-        cur_rows[:, :k] += rate_only @ w[:k].T
+        cur_rows[:, :k] = np.maximum.accumulate(ee)[:, None]
+        # the drift of the current on the obstacles: per DOF through the Lipschitz weights
+        cur_rows[:, :k] += np.outer(prof[5], a_rate) @ w[:k].T
         return {
             "minv_b": minv @ b,
             "hold_signed": minv @ bias0,
             "lipschitz": w,
             "current_rows": cur_rows,
         }
+
+    def _profiles(self) -> np.ndarray:
+        """The tube's unit responses: :func:`error_tube` of a 1 in each input in turn.
+
+        Rows: e_q0, e_z0, a_first, a_const, a_decay, a_rate. Shape (6, steps). The tube
+        of any inputs is their combination (the inputs are bounds, >= 0, and every
+        response is nondecreasing).
+        """
+        key = (self.nominal.dt, self._tube_steps(), self.brake_rate)
+        if getattr(self, "_profile_key", None) != key:
+            eye = np.eye(6)
+            self._profile = error_tube(*key, *eye, signed=True).T.copy()
+            self._profile_key = key
+        return self._profile
 
     def _tube_steps(self) -> int:
         return self.max_steps + int(math.ceil(self.spec.hold_time / self.nominal.dt - 1e-9))
@@ -630,17 +638,12 @@ class RobustCertifier:
         zeta1 = np.abs(x[7 + n :]) + thrust * dt
         e_q0, e_z0 = self._noise
         steps = self._tube_steps()
-        zero = np.zeros(6 + n)
-        other = error_tube(
-            dt,
-            steps,
-            self.brake_rate,
-            e_q0,
-            e_z0,
-            mu * thrust,
-            zero,
-            2.0 * mu * self.brake_rate * zeta1,
-            zero,
+        prof = self._profiles()
+        other = (
+            np.outer(prof[0], e_q0)
+            + np.outer(prof[1], e_z0)
+            + np.outer(prof[2], mu * thrust)
+            + np.outer(prof[4], 2.0 * mu * self.brake_rate * zeta1)
         )
         rows = terms["current_rows"] + other @ terms["lipschitz"].T
         late = steps - self.max_steps
