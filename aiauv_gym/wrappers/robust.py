@@ -570,6 +570,17 @@ class RobustCertifier:
         w[:k] = np.minimum(w[:k], cols[None, :])
         cur_rows = cur @ w.T
         cur_rows[:, :k] = np.maximum.accumulate(ee)[:, None]
+        # the sensed configuration's error on the obstacles, by blocks (2-norms: tighter
+        # than the weights' sum over the three axes of a block)
+        e_q0 = self._noise[0]
+        att = min(
+            float(w[0, 3:6].max()), self.spec.lipschitz_factor * float(np.linalg.norm(jp[:, 3:6]))
+        )
+        noise_obs = (
+            float(np.linalg.norm(e_q0[:3]))
+            + att * float(np.linalg.norm(e_q0[3:6]))
+            + float(w[0, 6:] @ e_q0[6:])
+        )
         # the drift of the current on the obstacles: per DOF through the Lipschitz weights
         cur_rows[:, :k] += np.outer(prof[5], a_rate) @ w[:k].T
         return {
@@ -577,6 +588,7 @@ class RobustCertifier:
             "hold_signed": minv @ bias0,
             "lipschitz": w,
             "current_rows": cur_rows,
+            "noise_obstacle": noise_obs,
         }
 
     def _profiles(self) -> np.ndarray:
@@ -646,6 +658,10 @@ class RobustCertifier:
             + np.outer(prof[4], 2.0 * mu * self.brake_rate * zeta1)
         )
         rows = terms["current_rows"] + other @ terms["lipschitz"].T
+        k = self._set_args[1].shape[0]
+        if k:  # obstacles: the noise's part by blocks (:meth:`_state_terms`)
+            w_obs = terms["lipschitz"][0]
+            rows[:, :k] += (terms["noise_obstacle"] - float(w_obs @ e_q0)) * prof[0][:, None]
         late = steps - self.max_steps
         return np.concatenate([rows[: self.max_steps], rows[late:]])
 
