@@ -7,10 +7,10 @@ import pytest
 from aiauv_gym.errors import ConfigurationError
 from aiauv_gym.model import VehicleParams
 from aiauv_gym.registration import register_envs
-from aiauv_gym.wrappers import SafetyFilter
+from aiauv_gym.wrappers import RobustSpec, SafetyFilter
 from aiauv_gym.wrappers.certificate import predict
 from aiauv_gym.wrappers.falsifier import attack
-from aiauv_gym.wrappers.robust import RobustSpec, error_tube, hold_input, station_input
+from aiauv_gym.wrappers.robust import error_tube, hold_input, station_input
 
 register_envs()
 REACH = "aiauv_gym/AIAUVReach-v1"
