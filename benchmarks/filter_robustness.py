@@ -161,8 +161,12 @@ def robust_suite(args: argparse.Namespace) -> None:
         "|---|---|---|---|---|---|",
     ]
     for r in rows:
+        inside = "yes" if r["inside_bounds"] else "**no**"
+        if r["steps"] == 0:  # every reset refused: no start certified under the bounds
+            lines.append(f"| {r['condition']} | {inside} | - | no certified start | - | - |")
+            continue
         lines.append(
-            f"| {r['condition']} | {'yes' if r['inside_bounds'] else '**no**'} | "
+            f"| {r['condition']} | {inside} | "
             f"{r['min_barrier']:+.4f} | {r['violations']} of {r['steps']} | "
             f"{r['non_nominal_rate']:.2f} | {r['uncertified']} |"
         )
