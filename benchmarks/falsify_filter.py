@@ -8,12 +8,14 @@ table.
 
     python benchmarks/falsify_filter.py --out runs/falsify            # full search
     python benchmarks/falsify_filter.py --quick                       # a minute
+    python benchmarks/falsify_filter.py --robust --current 0.3 45     # robust=True in a current
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import time
 from pathlib import Path
 
@@ -21,7 +23,7 @@ import gymnasium as gym
 from tqdm import tqdm
 
 import aiauv_gym  # noqa: F401  (registers the ids)
-from aiauv_gym.cli_types import DefaultsHelpFormatter, nonnegative_int, positive_int
+from aiauv_gym.cli_types import DefaultsHelpFormatter, finite_float, nonnegative_int, positive_int
 from aiauv_gym.wrappers import SafetyFilter
 from aiauv_gym.wrappers.falsifier import ADVERSARIES, KINDS, attack
 
@@ -56,6 +58,14 @@ def main() -> None:
     )
     parser.add_argument("--quick", action="store_true", help="2 seeds x 40 steps, no shooting")
     parser.add_argument("--out", type=Path, default=Path("runs/falsify"), help="output folder")
+    parser.add_argument("--robust", action="store_true", help="SafetyFilter(robust=True)")
+    parser.add_argument(
+        "--current",
+        nargs=2,
+        type=finite_float,
+        metavar=("SPEED", "DEG"),
+        help="constant horizontal current: speed [m/s] and direction [deg]",
+    )
     args = parser.parse_args()
     if args.quick:
         args.seeds, args.steps = 2, 40
@@ -72,9 +82,13 @@ def main() -> None:
     rows = []
     start = time.perf_counter()
     for env_id, mode, adv, near in tqdm(jobs, desc="falsifier"):
-        env = gym.make(env_id, action_mode="inputs")
+        kwargs = {}
+        if args.current is not None:
+            speed, deg = args.current[0], math.radians(args.current[1])
+            kwargs["current"] = (speed * math.cos(deg), speed * math.sin(deg), 0.0)
+        env = gym.make(env_id, action_mode="inputs", **kwargs)
         if mode != "none":
-            env = SafetyFilter(env, mode=mode)
+            env = SafetyFilter(env, mode=mode, robust=args.robust)
         shoot = adv == "shooting"
         seeds = range(args.shooting_seeds if shoot else args.seeds)
         steps = args.shooting_steps if shoot else args.steps

@@ -111,6 +111,7 @@ BENCHMARK_BAD_ARGS = {
     "bench_vector.py": ["--sizes", "0"],
     "cold_start.py": ["--env-id", "bogus"],
     "ocean_reference.py": ["--workers", "0"],
+    "bench_robust.py": ["--steps", "0"],
 }
 
 
