@@ -6,5 +6,5 @@ from aiauv_gym.registration import make_vec, register_envs
 
 register_envs()
 
-__version__ = "0.3.0"
+__version__ = "0.4.0"
 __all__ = ["AIAUV", "AIAUVError", "VehicleParams", "__version__", "make_vec"]
