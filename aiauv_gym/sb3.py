@@ -46,7 +46,7 @@ class SB3VectorEnv(VecEnv):
     """SB3 ``VecEnv`` view of an :class:`~aiauv_gym.envs.vector.AIAUVVectorEnv`.
 
     Args:
-        venv: The native vector env; made ``SameStep`` (it must not have stepped).
+        venv: The native vector env; made ``AutoresetMode.SAME_STEP`` (it must not have stepped).
         info_keys: Top-level info entries copied into each vehicle's info dict
             (``None``: every entry, nested dicts as dicts; slow for large N).
     """

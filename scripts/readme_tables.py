@@ -168,6 +168,12 @@ def ensemble_table(ens: dict) -> str:
         ),
         ("EE tracking error max, 380-400 s [mm]", "ee_position_error_max_380_400", 1e3, 2),
         ("base position error max, 380-400 s [m]", "base_position_error_max_380_400", 1.0, 2),
+        (
+            "base position error max over the reachable segments [m]",
+            "base_position_error_max_reachable",
+            1.0,
+            3,
+        ),
         ("min barrier", "min_barrier", 1.0, 4),
         ("fallback steps", "fallback_steps", 1.0, 0),
         ("max thrust [N]", "max_abs_thrust", 1.0, 2),

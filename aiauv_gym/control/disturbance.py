@@ -43,7 +43,7 @@ forces.
 
 * ``current_bound`` [m/s]: ``bound_sigma * sqrt(lambda_max(P))`` from the filter
   covariance P plus the measured drift of the estimate over the last
-  ``bound_window`` samples (the lag of a moving current). It starts at
+  ``bound_window_s`` seconds of samples (the lag of a moving current). It starts at
   ``bound_sigma * initial_current_std`` and shrinks as the filter converges;
 * ``force_bound`` [N, N m] per DOF: a decaying peak of the innovation,
   ``b_k = max(|e_k|, a b_{k-1})`` with ``a = exp(-dt / bound_window_s)``: measured on
