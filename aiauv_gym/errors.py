@@ -8,6 +8,7 @@ already catches those keeps working.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 
@@ -43,3 +44,18 @@ class QPError(AIAUVError, RuntimeError):
         super().__init__(f"{message} (solver status: {status})")
         self.status = status
         self.data = data or {}
+
+
+def check_choice(name: str, value: Any, choices: Sequence[Any]) -> None:
+    """Raise :class:`ConfigurationError` unless ``value`` is one of ``choices``.
+
+    Args:
+        name: The option's name, for the message.
+        value: The value given.
+        choices: The values allowed.
+
+    Raises:
+        ConfigurationError: ``"<name> must be one of <choices>, got <value>"``.
+    """
+    if value not in choices:
+        raise ConfigurationError(f"{name} must be one of {choices}, got {value!r}")

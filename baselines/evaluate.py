@@ -26,9 +26,9 @@ from pathlib import Path
 
 import numpy as np
 
-from aiauv_gym.cli_types import DefaultsHelpFormatter, nonnegative_int, positive_int
+from aiauv_gym.cli_types import nonnegative_int, positive_int
 from aiauv_gym.envs.actions import ACTION_MODES
-from aiauv_gym.registration import ENV_IDS
+from baselines._options import add_env_id, new_parser
 from baselines.policies import LinearTaskPolicy, ReferencePolicy
 from baselines.rollouts import build_env, evaluate_model, load_run, rollout
 
@@ -74,17 +74,8 @@ def train_run(text: str) -> Path:
 
 def build_parser() -> argparse.ArgumentParser:
     """The parser of ``aiauv-evaluate`` (every option with its help and default)."""
-    p = argparse.ArgumentParser(
-        prog="aiauv-evaluate",
-        description=__doc__.split("\n")[0],
-        formatter_class=DefaultsHelpFormatter,
-    )
-    p.add_argument(
-        "--env-id",
-        choices=tuple(ENV_IDS),
-        default="aiauv_gym/AIAUVReach-v1",
-        help="registered env id",
-    )
+    p = new_parser("aiauv-evaluate", __doc__)
+    add_env_id(p)
     p.add_argument(
         "--action-mode",
         choices=ACTION_MODES,

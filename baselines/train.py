@@ -58,7 +58,6 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMoni
 from tqdm import tqdm
 
 from aiauv_gym.cli_types import (
-    DefaultsHelpFormatter,
     existing_file,
     json_object,
     nonnegative_float,
@@ -66,7 +65,8 @@ from aiauv_gym.cli_types import (
     positive_int,
 )
 from aiauv_gym.errors import ConfigurationError
-from aiauv_gym.registration import ENV_IDS, register_envs
+from aiauv_gym.registration import register_envs
+from baselines._options import add_env_id, new_parser
 from baselines.lagrangian import CostPenaltyVecEnv, LagrangeMultiplier, LagrangianCallback
 from baselines.rollouts import (
     build_env,
@@ -277,18 +277,9 @@ def _mean(values: list[float]) -> float:
 # -------------------------------------------------------------------------- main
 def build_parser() -> argparse.ArgumentParser:
     """The parser of ``aiauv-train`` (every option with its help and default)."""
-    p = argparse.ArgumentParser(
-        prog="aiauv-train",
-        description=__doc__.split("\n")[0],
-        formatter_class=DefaultsHelpFormatter,
-    )
+    p = new_parser("aiauv-train", __doc__)
     p.add_argument("--algo", choices=tuple(ALGOS), default="ppo", help="learning algorithm")
-    p.add_argument(
-        "--env-id",
-        choices=tuple(ENV_IDS),
-        default="aiauv_gym/AIAUVReach-v1",
-        help="registered env id",
-    )
+    add_env_id(p)
     p.add_argument(
         "--filter",
         dest="filter",

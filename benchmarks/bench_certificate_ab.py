@@ -14,16 +14,14 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_env_ab import ROOT, export_base  # noqa: E402
+from _ab import import_base  # noqa: E402
 
 from aiauv_gym.cli_types import DefaultsHelpFormatter, positive_int
 
@@ -42,18 +40,7 @@ def main() -> None:
     p.add_argument("--base-ref", default="main", help="git commit or branch to compare with")
     p.add_argument("--rounds", type=positive_int, default=12, help="interleaved rounds")
     args = p.parse_args()
-    commit = subprocess.run(
-        ["git", "-C", str(ROOT), "rev-parse", args.base_ref],
-        check=True,
-        capture_output=True,
-        text=True,
-    ).stdout.strip()
-    tmp = Path(tempfile.gettempdir()) / f"aiauv_base_{commit[:12]}"
-    if not (tmp / "aiauv_gym_base").is_dir():
-        tmp.mkdir(parents=True, exist_ok=True)
-        export_base(commit, tmp)
-    sys.path.insert(0, str(tmp))
-    sys.path.insert(0, str(ROOT))
+    commit = import_base(args.base_ref)
     versions = {}
     for tag, pkg in (("base", "aiauv_gym_base"), ("new", "aiauv_gym")):
         reach = importlib.import_module(f"{pkg}.envs.reach")

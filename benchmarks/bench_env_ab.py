@@ -17,32 +17,16 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import re
-import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _ab import import_base  # noqa: E402
+
 from aiauv_gym.cli_types import DefaultsHelpFormatter, nonnegative_float, positive_int
-
-ROOT = Path(__file__).resolve().parents[1]
-
-
-def export_base(ref: str, dest: Path) -> None:
-    """``git archive ref aiauv_gym`` into ``dest/aiauv_gym_base`` with imports renamed."""
-    archive = subprocess.run(
-        ["git", "-C", str(ROOT), "archive", ref, "aiauv_gym"], check=True, capture_output=True
-    ).stdout
-    subprocess.run(["tar", "-x", "-C", str(dest)], input=archive, check=True)
-    (dest / "aiauv_gym").rename(dest / "aiauv_gym_base")
-    pattern = re.compile(r"\baiauv_gym(?=[.\s:])")
-    for path in (dest / "aiauv_gym_base").rglob("*.py"):
-        text = path.read_text()
-        text = text.replace("register_envs()\n", "")  # the ids belong to this checkout
-        path.write_text(pattern.sub("aiauv_gym_base", text))
 
 
 class Runner:
@@ -84,18 +68,7 @@ def main() -> None:
         help="also the env + SafetyFilter in action mode task_rates (train.py's default)",
     )
     args = p.parse_args()
-    commit = subprocess.run(
-        ["git", "-C", str(ROOT), "rev-parse", args.base_ref],
-        check=True,
-        capture_output=True,
-        text=True,
-    ).stdout.strip()
-    tmp = Path(tempfile.gettempdir()) / f"aiauv_base_{commit[:12]}"  # kept: numba cache
-    if not (tmp / "aiauv_gym_base").is_dir():
-        tmp.mkdir(parents=True, exist_ok=True)
-        export_base(commit, tmp)
-    sys.path.insert(0, str(tmp))
-    sys.path.insert(0, str(ROOT))
+    commit = import_base(args.base_ref)
     base_reach = importlib.import_module("aiauv_gym_base.envs.reach")
     base_filter = importlib.import_module("aiauv_gym_base.wrappers")
     new_reach = importlib.import_module("aiauv_gym.envs.reach")

@@ -1,6 +1,7 @@
 import gymnasium as gym
 import numpy as np
 import pytest
+from helpers import reach_with_reference_policy
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.vec_env import DummyVecEnv
 
@@ -13,20 +14,7 @@ ENV = "aiauv_gym/AIAUVReach-v1"
 
 @pytest.mark.parametrize("kind", ["hierarchical", "n_task"])
 def test_reference_policy_reaches_near_target(kind):
-    env = gym.make(ENV, action_mode="inputs", target_distance=(0.3, 0.3))
-    policy = ReferencePolicy(env, kind)
-    obs, _ = env.reset(seed=1)
-    start, reached = True, False
-    for _ in range(450):
-        action, _ = policy.predict(obs, episode_start=np.array([start]))
-        start = False
-        obs, _, term, _, info = env.step(action)
-        assert info["min_barrier"] >= -1e-6
-        if info["is_success"]:
-            reached = True
-            break
-        assert not term
-    assert reached, f"error left {info['ee_position_error']:.3f} m"
+    reach_with_reference_policy(kind)
 
 
 def test_policies_work_with_evaluate_policy_on_a_vec_env():

@@ -7,9 +7,9 @@ import subprocess
 import sys
 from pathlib import Path
 
-import gymnasium as gym
 import numpy as np
 import pytest
+from helpers import reach_with_reference_policy
 
 from aiauv_gym.control.context import build_context
 from aiauv_gym.control.controller import thesis_tasks
@@ -24,11 +24,9 @@ from aiauv_gym.control.reference import PoseReference
 from aiauv_gym.errors import ConfigurationError, ParameterError
 from aiauv_gym.model import AIAUV
 from aiauv_gym.model.rotations import attitude_error_quaternion, rot_to_quat
-from aiauv_gym.registration import register_envs
 from aiauv_gym.scenario.cli import main as scenario_main
 from aiauv_gym.scenario.config import ScenarioConfig
 from aiauv_gym.scenario.runner import make_controller
-from baselines import ReferencePolicy
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -245,22 +243,7 @@ def test_scenario_cli_all_runs_three_controllers(tmp_path):
 
 
 def test_reference_policy_decoupled_reaches_near_target():
-    register_envs()
-    env = gym.make("aiauv_gym/AIAUVReach-v1", action_mode="inputs", target_distance=(0.3, 0.3))
-    policy = ReferencePolicy(env, "decoupled")
-    obs, _ = env.reset(seed=1)
-    start, reached = True, False
-    for _ in range(450):
-        action, _ = policy.predict(obs, episode_start=np.array([start]))
-        start = False
-        assert np.all(np.abs(action) <= 1.0)
-        obs, _, term, _, info = env.step(action)
-        assert info["min_barrier"] >= -1e-6
-        if info["is_success"]:
-            reached = True
-            break
-        assert not term
-    assert reached, f"error left {info['ee_position_error']:.3f} m"
+    reach_with_reference_policy("decoupled", check_action_bound=True)
 
 
 def test_comparison_table_in_the_docs_is_the_scripts():

@@ -3,9 +3,9 @@
 import gymnasium as gym
 import numpy as np
 import pytest
-from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 from gymnasium.wrappers import NormalizeObservation
+from helpers import ToyCostEnv
 
 from aiauv_gym.registration import register_envs
 from aiauv_gym.wrappers import EpisodeCost, SafetyGymnasiumStep, SafetyGymnasiumVectorStep
@@ -21,21 +21,14 @@ def make_env(env_id, **kw):
     return gym.make(env_id, **kw)
 
 
-class _CostOnLastStep(gym.Env):
+class _CostOnLastStep(ToyCostEnv):
     """Three-step episodes; cost 1 on the last step only, 0 at reset and before."""
 
-    observation_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
-    action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
+    length = 3
+    reset_info = {"cost": 0.0}
 
-    def reset(self, *, seed=None, options=None):
-        super().reset(seed=seed)
-        self.k = 0
-        return np.zeros(1, np.float32), {"cost": 0.0}
-
-    def step(self, action):
-        self.k += 1
-        last = self.k == 3
-        return np.zeros(1, np.float32), 1.0, last, False, {"cost": float(last)}
+    def cost(self, k):
+        return float(k == 3)
 
 
 def test_episode_cost_is_the_sum_of_step_costs_at_the_end():
@@ -167,20 +160,13 @@ def test_reference_policy_on_a_subprocess_vec_env_matches_the_in_process_one():
         sub.close()
 
 
-class _CostEveryOtherStep(gym.Env):
-    """Cost 1 on even steps, never terminates (the time limit ends episodes)."""
+class _CostEveryOtherStep(ToyCostEnv):
+    """Cost 1 on even steps, reward 0, never terminates (the time limit ends episodes)."""
 
-    observation_space = spaces.Box(-1, 1, (1,), np.float32)
-    action_space = spaces.Box(-1, 1, (1,), np.float32)
+    reward = 0.0
 
-    def reset(self, *, seed=None, options=None):
-        super().reset(seed=seed)
-        self.k = 0
-        return np.zeros(1, np.float32), {}
-
-    def step(self, action):
-        self.k += 1
-        return np.zeros(1, np.float32), 0.0, False, False, {"cost": float(self.k % 2 == 0)}
+    def cost(self, k):
+        return float(k % 2 == 0)
 
 
 def _episode(env):

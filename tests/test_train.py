@@ -4,15 +4,15 @@ import subprocess
 import sys
 from pathlib import Path
 
-import gymnasium as gym
 import numpy as np
 import pytest
-from gymnasium import spaces
 from stable_baselines3 import PPO
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from helpers import ToyCostEnv  # noqa: E402
+
 from baselines import train  # noqa: E402
 from baselines.lagrangian import (  # noqa: E402
     CostPenaltyVecEnv,
@@ -33,23 +33,17 @@ SUMMARY_KEYS = {
 }
 
 
-class CostEnv(gym.Env):
+class CostEnv(ToyCostEnv):
     """10-step episodes with cost 1 on steps 2, 5 and 7 (3 per episode), reward 1."""
 
-    observation_space = spaces.Box(-1, 1, (1,), np.float32)
-    action_space = spaces.Box(-1, 1, (1,), np.float32)
+    length = 10
     COST_STEPS = (2, 5, 7)
 
-    def reset(self, *, seed=None, options=None):
-        super().reset(seed=seed)
-        self.k = 0
-        return np.zeros(1, np.float32), {}
+    def cost(self, k):
+        return float(k in self.COST_STEPS)
 
-    def step(self, action):
-        self.k += 1
-        cost = float(self.k in self.COST_STEPS)
-        info = {"cost": cost, "is_success": self.k == 10}
-        return np.zeros(1, np.float32), 1.0, self.k == 10, False, info
+    def extra_info(self, k):
+        return {"is_success": k == 10}
 
 
 def _ppo(venv, n_steps=20):

@@ -45,7 +45,7 @@ from aiauv_gym.control.tasks import (
     JointPostureTask,
     JointVelocityTask,
 )
-from aiauv_gym.errors import ConfigurationError
+from aiauv_gym.errors import ConfigurationError, check_choice
 from aiauv_gym.model import AIAUV
 
 
@@ -67,7 +67,95 @@ class ControlStep(NamedTuple):
     context: ControlContext
 
 
-class CLFECBFController:
+class ControllerBase:
+    """What every controller of the package shares (the runner's and the policies' interface).
+
+    :class:`CLFECBFController` and
+    :class:`~aiauv_gym.control.decoupled.DecoupledController` derive from it: the
+    named-task look-up, the rate bound's anchor ``u_prev``, the barrier values and
+    the initial-state check, and :meth:`compute` (the check of a caller's context).
+    A subclass sets ``model``, ``tasks`` (its
+    :class:`~aiauv_gym.control.tasks.EqualityTask` objects) and ``barriers`` (its
+    :class:`~aiauv_gym.control.barriers.Barrier` objects), calls :meth:`reset` (or
+    sets ``u_prev``) and implements ``_step(ctx)``, the step at a checked context.
+    """
+
+    model: AIAUV
+    tasks: list[EqualityTask]
+    barriers: list[Barrier]
+    u_prev: np.ndarray
+
+    @staticmethod
+    def _check_names(tasks: Sequence[EqualityTask], barriers: Sequence[Barrier]) -> None:
+        """Raise :class:`ConfigurationError` unless task and barrier names are unique."""
+        names = [t.name for t in tasks] + [n for b in barriers for n in b.names]
+        if len(set(names)) != len(names):
+            raise ConfigurationError(f"task and barrier names must be unique, got {names}")
+
+    def reset(self, u0: np.ndarray | None = None) -> None:
+        """Forget the previous input (the rate bound's anchor); zero by default.
+
+        Args:
+            u0: The new anchor [N, N m]. Shape (m,).
+        """
+        self.u_prev = np.zeros(self.model.n_inputs) if u0 is None else np.array(u0, dtype=float)
+
+    def task(self, name: str) -> EqualityTask:
+        """The equality task called ``name``."""
+        for t in self.tasks:
+            if t.name == name:
+                return t
+        raise KeyError(f"no task {name!r}; tasks are {[t.name for t in self.tasks]}")
+
+    def check_initial_state(self, x: np.ndarray, t: float = 0.0) -> dict[str, float]:
+        """Raise :class:`ConfigurationError` if a barrier is violated at ``x``.
+
+        Returns the barrier values. Run this before a rollout: a start outside the
+        safe set (obstacle containing the end-effector, joints beyond their limits,
+        a singular actuator configuration) has no forward-invariance guarantee.
+        """
+        ctx = build_context(self.model, x, t)
+        values = self._barrier_values(ctx)
+        bad = {k: v for k, v in values.items() if v < 0}
+        if bad:
+            raise ConfigurationError(f"the initial state violates the barriers {bad} (h < 0)")
+        return values
+
+    def _barrier_values(self, ctx: ControlContext, outs: dict | None = None) -> dict[str, float]:
+        """``{barrier name: h}`` at ``ctx`` (from ``outs[id(barrier)].h`` when given)."""
+        values = {}
+        for b in self.barriers:
+            h = outs[id(b)].h if outs else b.values(ctx)
+            values.update(zip(b.names, map(float, h), strict=True))
+        return values
+
+    def compute(
+        self, x: np.ndarray, t: float = 0.0, ctx: ControlContext | None = None
+    ) -> ControlStep:
+        """One control step at state x and time t [s]; updates the rate-bound anchor.
+
+        Args:
+            x: State. Shape (13+2n,).
+            t: Time [s].
+            ctx: ``build_context(self.model, x, t)`` if the caller already has it (an
+                env's :attr:`context`): it is used instead of evaluating the model
+                again, after checking that it is at exactly x and t.
+
+        Raises:
+            ConfigurationError: If ``ctx`` is not at x and t.
+        """
+        if ctx is None:
+            ctx = build_context(self.model, x, t)
+        elif ctx.t != float(t) or ctx.x.tobytes() != self.model.check_state(x).tobytes():
+            raise ConfigurationError("compute: ctx is not the context at the given x and t")
+        return self._step(ctx)
+
+    def _step(self, ctx: ControlContext) -> ControlStep:
+        """The subclass's control step at the checked context ``ctx``."""
+        raise NotImplementedError
+
+
+class CLFECBFController(ControllerBase):
     """Strict-priority CLF-ECBF QP controller over any number of levels.
 
     Args:
@@ -149,9 +237,7 @@ class CLFECBFController:
         self.barriers = [b for level in self.levels for b in level if isinstance(b, Barrier)]
         if not self.tasks:
             raise ConfigurationError("the controller needs at least one equality task")
-        names = [t.name for t in self.tasks] + [n for b in self.barriers for n in b.names]
-        if len(set(names)) != len(names):
-            raise ConfigurationError(f"task and barrier names must be unique, got {names}")
+        self._check_names(self.tasks, self.barriers)
         self.u_max = float(model.params.input_limit if u_max is None else u_max)
         self.du_max = float(du_max)
         self.regularization = float(regularization)
@@ -164,8 +250,7 @@ class CLFECBFController:
                 f"condition_levels must be 'last' or 'all', got {condition_levels!r}"
             )
         self.condition_levels = condition_levels
-        if preserve not in PRESERVE_MODES:
-            raise ConfigurationError(f"preserve must be one of {PRESERVE_MODES}, got {preserve!r}")
+        check_choice("preserve", preserve, PRESERVE_MODES)
         self.preserve = preserve
         shapes = [self._shape(level, preserve == "outputs") for level in self.levels]
         self.qp = HierarchicalQP(
@@ -188,38 +273,6 @@ class CLFECBFController:
         n_hard = sum(b.size for b in bars if b.slack_weight is None)
         n_task = sum(t.dim for t in tasks) if outputs else 0
         return LevelShape(len(tasks), n_hard, n_soft, n_task)
-
-    def reset(self, u0: np.ndarray | None = None) -> None:
-        """Forget the previous input (the rate bound's anchor); zero by default."""
-        self.u_prev = np.zeros(self.model.n_inputs) if u0 is None else np.array(u0, dtype=float)
-
-    def task(self, name: str) -> EqualityTask:
-        """The equality task called ``name``."""
-        for t in self.tasks:
-            if t.name == name:
-                return t
-        raise KeyError(f"no task {name!r}; tasks are {[t.name for t in self.tasks]}")
-
-    def check_initial_state(self, x: np.ndarray, t: float = 0.0) -> dict[str, float]:
-        """Raise :class:`ConfigurationError` if a hard barrier is violated at ``x``.
-
-        Returns the barrier values. Run this before a rollout: a start outside the
-        safe set (obstacle containing the end-effector, joints beyond their limits,
-        a singular actuator configuration) has no forward-invariance guarantee.
-        """
-        ctx = build_context(self.model, x, t)
-        values = self._barrier_values(ctx)
-        bad = {k: v for k, v in values.items() if v < 0}
-        if bad:
-            raise ConfigurationError(f"the initial state violates the barriers {bad} (h < 0)")
-        return values
-
-    def _barrier_values(self, ctx: ControlContext, outs: dict | None = None) -> dict[str, float]:
-        values = {}
-        for b in self.barriers:
-            h = outs[id(b)].h if outs else b.values(ctx)
-            values.update(zip(b.names, map(float, h), strict=True))
-        return values
 
     def objectives(self, ios: list, ctx: ControlContext | None = None) -> list[Objective]:
         """One objective per level: conditioned per ``condition_levels``.
@@ -271,25 +324,8 @@ class CLFECBFController:
             H = condition_objective(H, self.conditioning, self.conditioning_kappa, B)
         return self._objective(H, c)
 
-    def compute(
-        self, x: np.ndarray, t: float = 0.0, ctx: ControlContext | None = None
-    ) -> ControlStep:
-        """One control step at state x and time t [s]; updates the rate-bound anchor.
-
-        Args:
-            x: State. Shape (13+2n,).
-            t: Time [s].
-            ctx: ``build_context(self.model, x, t)`` if the caller already has it (an
-                env's :attr:`context`): it is used instead of evaluating the model
-                again, after checking that it is at exactly x and t.
-
-        Raises:
-            ConfigurationError: If ``ctx`` is not at x and t.
-        """
-        if ctx is None:
-            ctx = build_context(self.model, x, t)
-        elif ctx.t != float(t) or ctx.x.tobytes() != self.model.check_state(x).tobytes():
-            raise ConfigurationError("compute: ctx is not the context at the given x and t")
+    def _step(self, ctx: ControlContext) -> ControlStep:
+        """One step at ``ctx`` (see :meth:`ControllerBase.compute`)."""
         ios, errors, outs = {}, {}, {}
         levels = []
         outputs = self.preserve == "outputs"

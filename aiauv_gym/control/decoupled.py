@@ -100,10 +100,10 @@ import numpy as np
 from scipy.optimize import lsq_linear
 
 from aiauv_gym.control.barriers import Barrier
-from aiauv_gym.control.context import ControlContext, build_context
-from aiauv_gym.control.controller import ControlStep, ThesisTasks
+from aiauv_gym.control.context import ControlContext
+from aiauv_gym.control.controller import ControllerBase, ControlStep, ThesisTasks
 from aiauv_gym.control.tasks import EqualityTask
-from aiauv_gym.errors import ConfigurationError, ParameterError
+from aiauv_gym.errors import ConfigurationError, ParameterError, check_choice
 from aiauv_gym.model import AIAUV
 
 ALLOCATIONS = ("lsq", "saturate")
@@ -182,13 +182,15 @@ def allocation_box(
     return lo, np.minimum(np.maximum(u_prev + du_max, -u_max), u_max)
 
 
-class DecoupledController:
+class DecoupledController(ControllerBase):
     """Kinematic task priority -> computed-torque velocity control -> allocation.
 
     See the module docstring for the equations. The interface is that of
     :class:`~aiauv_gym.control.controller.CLFECBFController` (``tasks``,
     ``barriers``, ``task``, ``reset``, ``u_prev``, ``check_initial_state``,
-    ``compute``), so the scenario runner and the policies use either.
+    ``compute``; the shared parts from
+    :class:`~aiauv_gym.control.controller.ControllerBase`), so the scenario runner
+    and the policies use either.
 
     Args:
         model: The vehicle model (the nominal model of the velocity controller).
@@ -252,22 +254,15 @@ class DecoupledController:
         for b in barriers:
             if not isinstance(b, Barrier):
                 raise ConfigurationError(f"barriers must be Barrier objects, got {type(b)}")
-        if allocation not in ALLOCATIONS:
-            raise ConfigurationError(f"allocation must be one of {ALLOCATIONS}, got {allocation!r}")
-        if allocation_weighting not in WEIGHTINGS:
-            raise ConfigurationError(
-                f"allocation_weighting must be one of {WEIGHTINGS}, got {allocation_weighting!r}"
-            )
+        check_choice("allocation", allocation, ALLOCATIONS)
+        check_choice("allocation_weighting", allocation_weighting, WEIGHTINGS)
+        check_choice("projection", projection, PROJECTIONS)
         self.allocation_weighting = allocation_weighting
-        if projection not in PROJECTIONS:
-            raise ConfigurationError(f"projection must be one of {PROJECTIONS}, got {projection!r}")
         self.model = model
         self.levels = [list(level) for level in levels]
         self.tasks = [t for level in self.levels for t in level]
         self.barriers = list(barriers)
-        names = [t.name for t in self.tasks] + [n for b in self.barriers for n in b.names]
-        if len(set(names)) != len(names):
-            raise ConfigurationError(f"task and barrier names must be unique, got {names}")
+        self._check_names(self.tasks, self.barriers)
         self.u_max = float(model.params.input_limit if u_max is None else u_max)
         self.du_max = float(du_max)
         self.control_period = float(control_period)
@@ -306,27 +301,8 @@ class DecoupledController:
     # ------------------------------------------------------------ interface
     def reset(self, u0: np.ndarray | None = None) -> None:
         """Forget the previous input (the rate bound's anchor) and zeta_ref."""
-        m = self.model.n_inputs
-        self.u_prev = np.zeros(m) if u0 is None else np.array(u0, dtype=float)
+        super().reset(u0)
         self._zeta_ref_prev: np.ndarray | None = None
-
-    def task(self, name: str) -> EqualityTask:
-        """The equality task called ``name``."""
-        for t in self.tasks:
-            if t.name == name:
-                return t
-        raise KeyError(f"no task {name!r}; tasks are {[t.name for t in self.tasks]}")
-
-    def check_initial_state(self, x: np.ndarray, t: float = 0.0) -> dict[str, float]:
-        """Raise :class:`ConfigurationError` if a barrier is violated at ``x``; the values."""
-        ctx = build_context(self.model, x, t)
-        values = {}
-        for b in self.barriers:
-            values.update(zip(b.names, map(float, b.values(ctx)), strict=True))
-        bad = {k: v for k, v in values.items() if v < 0}
-        if bad:
-            raise ConfigurationError(f"the initial state violates the barriers {bad} (h < 0)")
-        return values
 
     # ------------------------------------------------------------ layers
     def _task_rows(self, ctx: ControlContext) -> tuple[list, dict[str, float]]:
@@ -435,23 +411,8 @@ class DecoupledController:
             saturated = bool(np.any(res.active_mask != 0))
         return u, saturated, lo, hi
 
-    def compute(
-        self, x: np.ndarray, t: float = 0.0, ctx: ControlContext | None = None
-    ) -> ControlStep:
-        """One control step at state x and time t [s]; updates the rate-bound anchor.
-
-        Args:
-            x: State. Shape (13+2n,).
-            t: Time [s].
-            ctx: ``build_context(self.model, x, t)`` if the caller already has it.
-
-        Raises:
-            ConfigurationError: If ``ctx`` is not at x and t.
-        """
-        if ctx is None:
-            ctx = build_context(self.model, x, t)
-        elif ctx.t != float(t) or ctx.x.tobytes() != self.model.check_state(x).tobytes():
-            raise ConfigurationError("compute: ctx is not the context at the given x and t")
+    def _step(self, ctx: ControlContext) -> ControlStep:
+        """One step at ``ctx`` (see :meth:`ControllerBase.compute`)."""
         start = time.perf_counter()
         zeta_ref, errors, active = self.kinematic_reference(ctx)
         tau_cmd = self.velocity_control(ctx, zeta_ref)
@@ -474,10 +435,7 @@ class DecoupledController:
             active_barriers=active,
         )
         self.u_prev = u.copy()
-        values = {}
-        for b in self.barriers:
-            values.update(zip(b.names, map(float, b.values(ctx)), strict=True))
-        return ControlStep(u, result, errors, values, ctx)
+        return ControlStep(u, result, errors, self._barrier_values(ctx), ctx)
 
 
 def decoupled_controller(model: AIAUV, tasks: ThesisTasks, **kwargs: object) -> DecoupledController:

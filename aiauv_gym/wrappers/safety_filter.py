@@ -85,7 +85,7 @@ from aiauv_gym.control.hierarchy import (
 )
 from aiauv_gym.control.qp import DEFAULT_BACKEND
 from aiauv_gym.control.safe_set import MARGIN_KINDS, check_margins
-from aiauv_gym.errors import ConfigurationError, InputShapeError, NonFiniteError
+from aiauv_gym.errors import ConfigurationError, InputShapeError, NonFiniteError, check_choice
 from aiauv_gym.wrappers.certificate import (
     DEFAULT_BRAKE_RATE,
     DEFAULT_MAX_STEPS,
@@ -187,12 +187,8 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
         gym.Wrapper.__init__(self, env)
         base = check_filterable(env.unwrapped)
         _refuse_action_wrappers(env)
-        if mode not in MODES:
-            raise ConfigurationError(f"mode must be one of {MODES}, got {mode!r}")
-        if barrier_model not in BARRIER_MODELS:
-            raise ConfigurationError(
-                f"barrier_model must be one of {BARRIER_MODELS}, got {barrier_model!r}"
-            )
+        check_choice("mode", mode, MODES)
+        check_choice("barrier_model", barrier_model, BARRIER_MODELS)
         self.mode = mode
         self.barrier_model = barrier_model
         self.plant = base.plant_spec
