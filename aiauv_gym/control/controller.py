@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from types import UnionType
 from typing import NamedTuple
 
 import numpy as np
@@ -84,6 +85,21 @@ class ControllerBase:
     tasks: list[EqualityTask]
     barriers: list[Barrier]
     u_prev: np.ndarray
+
+    @staticmethod
+    def _check_levels(
+        levels: Sequence[Sequence[object]], kinds: type | UnionType, what: str
+    ) -> None:
+        """Raise :class:`ConfigurationError` for no or empty levels or an item not of ``kinds``.
+
+        ``what`` starts the message about a wrong item (its type's name follows).
+        """
+        if not levels or any(len(level) == 0 for level in levels):
+            raise ConfigurationError("need at least one level and no empty level")
+        for level in levels:
+            for item in level:
+                if not isinstance(item, kinds):
+                    raise ConfigurationError(f"{what}, got {type(item).__name__}")
 
     @staticmethod
     def _check_names(tasks: Sequence[EqualityTask], barriers: Sequence[Barrier]) -> None:
@@ -223,14 +239,9 @@ class CLFECBFController(ControllerBase):
         condition_levels: str = "last",
         carry_barriers: str = "value",
     ) -> None:
-        if not levels or any(len(level) == 0 for level in levels):
-            raise ConfigurationError("need at least one level and no empty level")
-        for level in levels:
-            for item in level:
-                if not isinstance(item, EqualityTask | Barrier):
-                    raise ConfigurationError(
-                        f"level items must be EqualityTask or Barrier, got {type(item).__name__}"
-                    )
+        self._check_levels(
+            levels, EqualityTask | Barrier, "level items must be EqualityTask or Barrier"
+        )
         self.model = model
         self.levels = [list(level) for level in levels]
         self.tasks = [t for level in self.levels for t in level if isinstance(t, EqualityTask)]

@@ -243,14 +243,7 @@ class DecoupledController(ControllerBase):
         feedforward: bool = True,
         allocation_weighting: str = "acceleration",
     ) -> None:
-        if not levels or any(len(level) == 0 for level in levels):
-            raise ConfigurationError("need at least one level and no empty level")
-        for level in levels:
-            for item in level:
-                if not isinstance(item, EqualityTask):
-                    raise ConfigurationError(
-                        f"levels hold EqualityTask objects, got {type(item).__name__}"
-                    )
+        self._check_levels(levels, EqualityTask, "levels hold EqualityTask objects")
         for b in barriers:
             if not isinstance(b, Barrier):
                 raise ConfigurationError(f"barriers must be Barrier objects, got {type(b)}")
