@@ -108,12 +108,16 @@ _REASONS = ("certified", "barrier", "horizon", "diverged")
 
 @njit(**_JIT)
 def _cert_workspace(pk: tuple):
-    """Scratch of the certificate kernels: G = B B^T, its Cholesky factor, vectors, flag."""
+    """Scratch of the certificate kernels: G = B B^T, its Cholesky factor, vectors, flag.
+
+    The vectors (rows of ``cws[2]``): M zeta, the backup's force, two solve scratches,
+    the bias n(x) of the station-keeping backup.
+    """
     nd = 6 + pk[packed.AXES].shape[0]
     return (
         np.empty((nd, nd)),
         np.zeros((nd, nd)),
-        np.empty((4, nd)),
+        np.empty((5, nd)),
         np.empty((3, nd)),
         np.zeros(1, dtype=np.int64),
     )
@@ -214,27 +218,12 @@ def barrier_values(x: np.ndarray, pk: tuple, safe_set: tuple, out: np.ndarray) -
     return ws[dyn.WS_B]
 
 
-@njit(**_JIT)
-def _brake_ws(
-    x: np.ndarray,
-    pk: tuple,
-    ws: tuple,
-    cws: tuple,
-    gain: float,
-    u_prev: np.ndarray,
-    du_max: float,
-    u_max: float,
-    u: np.ndarray,
-):
-    """The brake into ``u`` from M (``ws``) and B, G's factor (``cws``) at x.
-
-    Returns ``(unclipped, energy)``; ``u`` must not alias ``u_prev``.
-    """
+@njit(**_INLINE)
+def _momentum_ws(x: np.ndarray, pk: tuple, ws: tuple, mz: np.ndarray) -> float:
+    """``M zeta`` into ``mz`` from M in ``ws``; returns the kinetic energy 0.5 zeta^T M zeta [J]."""
     n = pk[packed.AXES].shape[0]
     nd = 6 + n
-    m_mat, b = ws[dyn.WS_M], ws[dyn.WS_B]
-    vec = cws[2]
-    mz, tau, y = vec[0], vec[1], vec[2]
+    m_mat = ws[dyn.WS_M]
     zeta = x[7 + n :]
     energy = 0.0
     for i in range(nd):
@@ -244,9 +233,27 @@ def _brake_ws(
         mz[i] = acc
         energy += zeta[i] * acc
     energy *= 0.5
-    # B^+ tau = B^T (B B^T)^-1 tau: the least-norm input that produces tau = -K M zeta
-    for i in range(nd):
-        tau[i] = -gain * mz[i]
+    return energy
+
+
+@njit(**_INLINE)
+def _least_norm_in_box(
+    ws: tuple,
+    cws: tuple,
+    tau: np.ndarray,
+    y: np.ndarray,
+    u_prev: np.ndarray,
+    du_max: float,
+    u_max: float,
+    u: np.ndarray,
+) -> bool:
+    """``B^+ tau = B^T (B B^T)^-1 tau`` clipped into the box around ``u_prev``, into ``u``.
+
+    B from ``ws``, G's factor (or G, where it has none) from ``cws``; ``y`` is scratch.
+    Returns whether the clip left every entry unchanged.
+    """
+    b = ws[dyn.WS_B]
+    nd = b.shape[0]
     if cws[4][0] == 1:
         dyn.cho_solve_into(cws[1], tau, y)
     else:
@@ -264,7 +271,74 @@ def _brake_ws(
             acc = hi
             unclipped = False
         u[j] = acc
-    return unclipped, energy
+    return unclipped
+
+
+@njit(**_JIT)
+def _backup_ws(
+    x: np.ndarray,
+    pk: tuple,
+    ws: tuple,
+    cws: tuple,
+    gain: float,
+    u_prev: np.ndarray,
+    du_max: float,
+    u_max: float,
+    u: np.ndarray,
+    station: bool,
+):
+    """The backup into ``u`` from M, the bias (``ws``) and B, G's factor (``cws``) at x.
+
+    The brake ``B^+ (-K M zeta)``, or with ``station`` the station-keeping backup
+    ``B^+ (n(x) - K M zeta)`` of :mod:`aiauv_gym.wrappers.robust`, clipped into the box
+    around ``u_prev``. Returns ``(unclipped, energy)``; ``u`` must not alias ``u_prev``.
+    """
+    vec = cws[2]
+    mz, tau, y, bias = vec[0], vec[1], vec[2], vec[4]
+    nd = mz.shape[0]
+    if station:
+        dyn.bias_ws(pk, ws, bias)
+    energy = _momentum_ws(x, pk, ws, mz)
+    if station:
+        for i in range(nd):
+            tau[i] = bias[i] - gain * mz[i]
+    else:  # B^+ tau: the least-norm input that produces tau = -K M zeta
+        for i in range(nd):
+            tau[i] = -gain * mz[i]
+    return _least_norm_in_box(ws, cws, tau, y, u_prev, du_max, u_max, u), energy
+
+
+@njit(**_JIT)
+def _backup_terms(x: np.ndarray, pk: tuple):
+    """Workspaces ``(ws, cws)`` holding the model terms, B and G's factor at x."""
+    ws = dyn.make_workspace(pk)
+    cws = _cert_workspace(pk)
+    dyn.assemble_ws(x, pk, ws)
+    dyn.jacobians_ws(pk, ws)
+    _actuation_ws(pk, ws, cws)
+    return ws, cws
+
+
+@njit(**_JIT)
+def backup_input(
+    x: np.ndarray,
+    pk: tuple,
+    station: bool,
+    gain: float,
+    u_prev: np.ndarray,
+    du_max: float,
+    u_max: float,
+):
+    """The backup at x after ``u_prev`` (see :func:`brake_input`): ``(u, unclipped, energy)``.
+
+    ``station`` selects the station-keeping backup of :mod:`aiauv_gym.wrappers.robust`
+    instead of the brake. The rollout's own arithmetic (bit for bit its backup at the
+    same state).
+    """
+    ws, cws = _backup_terms(x, pk)
+    u = np.empty(u_prev.shape[0])
+    unclipped, energy = _backup_ws(x, pk, ws, cws, gain, u_prev, du_max, u_max, u, station)
+    return u, unclipped, energy
 
 
 @njit(**_JIT)
@@ -282,14 +356,7 @@ def brake_input(
     kinetic energy 0.5 zeta^T M zeta [J] at x. The rollout's own arithmetic (bit for
     bit its brake at the same state).
     """
-    ws = dyn.make_workspace(pk)
-    cws = _cert_workspace(pk)
-    dyn.assemble_ws(x, pk, ws)
-    dyn.jacobians_ws(pk, ws)
-    _actuation_ws(pk, ws, cws)
-    u = np.empty(u_prev.shape[0])
-    unclipped, energy = _brake_ws(x, pk, ws, cws, gain, u_prev, du_max, u_max, u)
-    return u, unclipped, energy
+    return backup_input(x, pk, False, gain, u_prev, du_max, u_max)
 
 
 @njit(**_INLINE)
@@ -407,6 +474,81 @@ def predict(x: np.ndarray, u: np.ndarray, plant: tuple):
 
 
 @njit(**_JIT)
+def _rollout_core(
+    x0: np.ndarray,
+    u0: np.ndarray,
+    plant: tuple,
+    safe_set: tuple,
+    station: bool,
+    backup: tuple,
+    margins: np.ndarray,
+    terminal: np.ndarray,
+    plan: np.ndarray,
+    period_min: np.ndarray,
+    states: np.ndarray,
+):
+    """The rollout of :func:`rollout` and of :func:`aiauv_gym.wrappers.robust.station_rollout`.
+
+    ``margins`` and ``terminal`` (the tail bound's margins after each period) have one
+    row per period with ``station`` (the station-keeping backup), otherwise one row
+    (the brake). Shape (rows, k + 1 + 2n).
+    """
+    dt, n_sub, method, pk, u_max, du_max = plant
+    gain, tail_factor, max_steps = backup
+    ee_offset = safe_set[0]
+    nb = margins.shape[1]
+    k = safe_set[1].shape[0]
+    h = dt / n_sub
+    stride = 1 if station else 0  # margin row of period s: s * stride
+    ws = dyn.make_workspace(pk)
+    cws = _cert_workspace(pk)
+    vals = np.empty(nb)
+    gaps = np.empty(nb)
+    x = x0.copy()
+    xn = np.empty(x.shape[0])
+    u = u0.copy()
+    u_next = np.empty(u.shape[0])
+    dyn.assemble_ws(x, pk, ws)
+    dyn.factor_ws(ws)
+    lowest = np.inf
+    for step in range(max_steps):
+        plan[step, :] = u
+        row = step * stride
+        period = np.inf
+        for _ in range(n_sub):
+            integ.substep_ws(x, u, h, method, pk, ws, xn, True)
+            x, xn = xn, x
+            for i in range(x.shape[0]):
+                if not math.isfinite(x[i]):
+                    period_min[step] = period
+                    return 3, lowest, step + 1
+            dyn.assemble_ws(x, pk, ws)  # for the barriers, the brake and the next k1
+            dyn.factor_ws(ws)
+            dyn.jacobians_ws(pk, ws)
+            _barriers_ws(x, pk, ws, cws, safe_set, vals)
+            for i in range(nb):
+                gap = vals[i] - margins[row, i]
+                if gap < period:
+                    period = gap
+            if period < lowest:
+                lowest = period
+            if lowest < 0.0:
+                period_min[step] = period
+                return 1, lowest, step + 1
+        period_min[step] = period
+        states[step, :] = x
+        unclipped, energy = _backup_ws(x, pk, ws, cws, gain, u, du_max, u_max, u_next, station)
+        if unclipped:
+            scale = tail_factor * math.sqrt(2.0 * max(energy, 0.0)) / gain
+            for i in range(nb):
+                gaps[i] = vals[i] - terminal[row, i]
+            if _tail_holds_ws(x, pk, ws, cws, ee_offset, gaps, k, scale):
+                return 0, lowest, step + 1
+        u, u_next = u_next, u
+    return 2, lowest, max_steps
+
+
+@njit(**_JIT)
 def rollout(
     x0: np.ndarray,
     u0: np.ndarray,
@@ -445,57 +587,8 @@ def rollout(
     lowest ``h_i - margin_i`` of each period (down to the failure) and ``states[s]`` the
     state after period s, for every period completed.
     """
-    dt, n_sub, method, pk, u_max, du_max = plant
-    gain, tail_factor, max_steps = backup
-    ee_offset = safe_set[0]
-    nb = margins.shape[0]
-    k = safe_set[1].shape[0]
-    h = dt / n_sub
-    ws = dyn.make_workspace(pk)
-    cws = _cert_workspace(pk)
-    vals = np.empty(nb)
-    gaps = np.empty(nb)
-    x = x0.copy()
-    xn = np.empty(x.shape[0])
-    u = u0.copy()
-    u_next = np.empty(u.shape[0])
-    dyn.assemble_ws(x, pk, ws)
-    dyn.factor_ws(ws)
-    lowest = np.inf
-    for step in range(max_steps):
-        plan[step, :] = u
-        period = np.inf
-        for _ in range(n_sub):
-            integ.substep_ws(x, u, h, method, pk, ws, xn, True)
-            x, xn = xn, x
-            for i in range(x.shape[0]):
-                if not math.isfinite(x[i]):
-                    period_min[step] = period
-                    return 3, lowest, step + 1
-            dyn.assemble_ws(x, pk, ws)  # for the barriers, the brake and the next k1
-            dyn.factor_ws(ws)
-            dyn.jacobians_ws(pk, ws)
-            _barriers_ws(x, pk, ws, cws, safe_set, vals)
-            for i in range(nb):
-                gap = vals[i] - margins[i]
-                if gap < period:
-                    period = gap
-            if period < lowest:
-                lowest = period
-            if lowest < 0.0:
-                period_min[step] = period
-                return 1, lowest, step + 1
-        period_min[step] = period
-        states[step, :] = x
-        unclipped, energy = _brake_ws(x, pk, ws, cws, gain, u, du_max, u_max, u_next)
-        if unclipped:
-            scale = tail_factor * math.sqrt(2.0 * max(energy, 0.0)) / gain
-            for i in range(nb):
-                gaps[i] = vals[i] - margins[i]
-            if _tail_holds_ws(x, pk, ws, cws, ee_offset, gaps, k, scale):
-                return 0, lowest, step + 1
-        u, u_next = u_next, u
-    return 2, lowest, max_steps
+    m2 = margins[None, :]  # one row for every period (a view)
+    return _rollout_core(x0, u0, plant, safe_set, False, backup, m2, m2, plan, period_min, states)
 
 
 def _same_bits(a: np.ndarray, b: object) -> bool:
@@ -518,7 +611,79 @@ class BackupArgs(NamedTuple):
     max_steps: int
 
 
-class BackupCertifier:
+class _CertifierBase:
+    """The common part of the certifiers: safe set, rollout buffers, result, backup.
+
+    Shared by :class:`BackupCertifier` and
+    :class:`~aiauv_gym.wrappers.robust.RobustCertifier`.
+
+    A subclass sets ``_pk``, ``_u_max``, ``_du_max``, ``brake_rate`` and ``max_steps``;
+    ``_STATION`` selects its backup (:func:`backup_input`).
+    """
+
+    _STATION = False
+
+    def _alloc_buffers(self, n_inputs: int, n_state: int) -> None:
+        """The rollout's output buffers for ``max_steps`` periods."""
+        self._plan = np.zeros((self.max_steps, n_inputs))
+        self._period_min = np.zeros(self.max_steps)
+        self._states = np.zeros((self.max_steps, n_state))
+
+    def set_safe_set(self, safe_set: SafeSet) -> None:
+        """Certify against ``safe_set`` (the env's, :attr:`AIAUVBaseEnv.safe_set`) from now on.
+
+        Its kernel arguments (:meth:`SafeSet.kernel_args`) go to the compiled rollout,
+        its :meth:`SafeSet.margin_vector` of the margins by kind becomes :attr:`margins`.
+        """
+        self.safe_set = safe_set
+        self._set_args = safe_set.kernel_args().as_tuple()
+        self._margins = safe_set.margin_vector(self._margin_by_kind)
+
+    def set_obstacles(self, obstacles, obstacle_margin: float) -> None:
+        """Install other obstacles (centre [m], radius [m]) and their margin [m]."""
+        self.set_safe_set(self.safe_set.with_obstacles(obstacles, obstacle_margin))
+
+    @property
+    def margins(self) -> np.ndarray:
+        """The (base) margin of every barrier, in the env's barrier order. Shape (k + 1 + 2n,)."""
+        return self._margins.copy()
+
+    def _result(self, code: int, lowest: float, steps: int) -> Certificate:
+        """The :class:`Certificate` of a rollout's outcome and its buffers (copied)."""
+        completed = steps if code in (0, 2) else steps - 1  # periods run to their end
+        states = self._states[:completed].copy()
+        return Certificate(
+            code == 0,
+            float(lowest),
+            int(steps),
+            _REASONS[code],
+            self._plan[:steps].copy(),
+            self._period_min[:steps].copy(),
+            states[0].copy() if completed else None,
+            states,
+        )
+
+    def brake(self, x: np.ndarray, u_prev: np.ndarray) -> np.ndarray:
+        """The backup input at state ``x`` after ``u_prev`` (inside the box)."""
+        u, *_ = backup_input(
+            np.asarray(x, dtype=np.float64),
+            self._pk,
+            self._STATION,
+            self.brake_rate,
+            np.asarray(u_prev, dtype=np.float64),
+            self._du_max,
+            self._u_max,
+        )
+        return u
+
+    def barrier_values(self, x: np.ndarray) -> np.ndarray:
+        """The env's barrier values at x, computed by the certificate's kernel."""
+        vals = np.empty(self._margins.shape[0])
+        barrier_values(np.asarray(x, dtype=np.float64), self._pk, self._set_args, vals)
+        return vals
+
+
+class BackupCertifier(_CertifierBase):
     """Certify inputs of an AIAUV env against its own barriers with the brake backup.
 
     Args:
@@ -569,9 +734,7 @@ class BackupCertifier:
         self.tail_factor = float(tail_factor)
         self.max_steps = int(max_steps)
         self._margin_by_kind = {} if margins is None else dict(margins)
-        self._plan = np.zeros((self.max_steps, plant.n_inputs))
-        self._period_min = np.zeros(self.max_steps)
-        self._states = np.zeros((self.max_steps, plant.n_state))
+        self._alloc_buffers(plant.n_inputs, plant.n_state)
         self._last_ok: tuple | None = None
         self.set_safe_set(safe_set)
 
@@ -586,18 +749,7 @@ class BackupCertifier:
         its :meth:`SafeSet.margin_vector` of the margins by kind becomes :attr:`margins`.
         """
         self._last_ok = None
-        self.safe_set = safe_set
-        self._set_args = safe_set.kernel_args().as_tuple()
-        self._margins = safe_set.margin_vector(self._margin_by_kind)
-
-    def set_obstacles(self, obstacles, obstacle_margin: float) -> None:
-        """Install other obstacles (centre [m], radius [m]) and their margin [m]."""
-        self.set_safe_set(self.safe_set.with_obstacles(obstacles, obstacle_margin))
-
-    @property
-    def margins(self) -> np.ndarray:
-        """The margin of every barrier, in the env's barrier order. Shape (k + 1 + 2n,)."""
-        return self._margins.copy()
+        super().set_safe_set(safe_set)
 
     def certify(
         self, x: np.ndarray, u: np.ndarray, margins: np.ndarray | None = None
@@ -612,9 +764,7 @@ class BackupCertifier:
         u = np.array(u, dtype=np.float64)
         margins = self._margins if margins is None else np.array(margins, dtype=np.float64)
         if self._plan.shape[0] != self.max_steps:  # max_steps changed after construction
-            self._plan = np.zeros((self.max_steps, self._plan.shape[1]))
-            self._period_min = np.zeros(self.max_steps)
-            self._states = np.zeros((self.max_steps, self._states.shape[1]))
+            self._alloc_buffers(self._plan.shape[1], self._states.shape[1])
         code, lowest, steps = rollout(
             x,
             u,
@@ -626,18 +776,7 @@ class BackupCertifier:
             self._period_min,
             self._states,
         )
-        completed = steps if code in (0, 2) else steps - 1  # periods run to their end
-        states = self._states[:completed].copy()
-        result = Certificate(
-            code == 0,
-            float(lowest),
-            int(steps),
-            _REASONS[code],
-            self._plan[:steps].copy(),
-            self._period_min[:steps].copy(),
-            states[0].copy() if completed else None,
-            states,
-        )
+        result = self._result(code, lowest, steps)
         if result.ok:
             self._last_ok = (margins.copy(), self._config(), result)
         return result
@@ -724,21 +863,3 @@ class BackupCertifier:
         """The state one control period after x with u, as the rollout predicts it."""
         u = np.ascontiguousarray(u, dtype=np.float64)
         return predict(np.array(x, dtype=np.float64), u, self._plant_args)
-
-    def brake(self, x: np.ndarray, u_prev: np.ndarray) -> np.ndarray:
-        """The brake input at state ``x`` after ``u_prev`` (inside the box)."""
-        u, *_ = brake_input(
-            np.asarray(x, dtype=np.float64),
-            self._pk,
-            self.brake_rate,
-            np.asarray(u_prev, dtype=np.float64),
-            self._du_max,
-            self._u_max,
-        )
-        return u
-
-    def barrier_values(self, x: np.ndarray) -> np.ndarray:
-        """The env's barrier values at x, computed by the certificate's kernel."""
-        vals = np.empty(self._margins.shape[0])
-        barrier_values(np.asarray(x, dtype=np.float64), self._pk, self._set_args, vals)
-        return vals

@@ -55,21 +55,18 @@ import numpy as np
 from numba import njit
 from scipy.optimize import lsq_linear
 
-from aiauv_gym.control.input_box import box_interval
 from aiauv_gym.control.plant import PlantSpec
 from aiauv_gym.control.safe_set import SafeSet
 from aiauv_gym.errors import ConfigurationError
 from aiauv_gym.model import actuation as act
 from aiauv_gym.model import dynamics as dyn
-from aiauv_gym.model import integrators as integ
 from aiauv_gym.model import packed
 from aiauv_gym.wrappers.certificate import (
-    _REASONS,
     Certificate,
-    _actuation_ws,
-    _barriers_ws,
-    _cert_workspace,
-    _tail_holds_ws,
+    _backup_terms,
+    _CertifierBase,
+    _rollout_core,
+    backup_input,
     predict,
 )
 
@@ -130,78 +127,16 @@ class RobustSpec:
 
 # ------------------------------------------------------------------ kernels
 @njit(**_JIT)
-def _station_ws(
-    x: np.ndarray,
-    pk: tuple,
-    ws: tuple,
-    cws: tuple,
-    gain: float,
-    u_prev: np.ndarray,
-    du_max: float,
-    u_max: float,
-    bias: np.ndarray,
-    u: np.ndarray,
-):
-    """The station-keeping backup into ``u`` from the terms in ``ws``/``cws`` at x.
-
-    ``B^+ (n(x) - K M zeta)`` clipped into the box around ``u_prev``; returns
-    ``(unclipped, energy)`` with the kinetic energy 0.5 zeta^T M zeta [J] (ground
-    frame). ``u`` must not alias ``u_prev``.
-    """
-    n = pk[packed.AXES].shape[0]
-    nd = 6 + n
-    m_mat, b = ws[dyn.WS_M], ws[dyn.WS_B]
-    vec = cws[2]
-    mz, tau, y = vec[0], vec[1], vec[2]
-    zeta = x[7 + n :]
-    dyn.bias_ws(pk, ws, bias)
-    energy = 0.0
-    for i in range(nd):
-        acc = 0.0
-        for j in range(nd):
-            acc += m_mat[i, j] * zeta[j]
-        mz[i] = acc
-        energy += zeta[i] * acc
-    energy *= 0.5
-    for i in range(nd):
-        tau[i] = bias[i] - gain * mz[i]
-    if cws[4][0] == 1:
-        dyn.cho_solve_into(cws[1], tau, y)
-    else:
-        y[:] = np.linalg.solve(cws[0], tau)
-    unclipped = True
-    for j in range(u.shape[0]):
-        acc = 0.0
-        for i in range(nd):
-            acc += b[i, j] * y[i]
-        lo, hi = box_interval(u_prev[j], du_max, u_max)
-        if acc < lo:
-            acc = lo
-            unclipped = False
-        elif acc > hi:
-            acc = hi
-            unclipped = False
-        u[j] = acc
-    return unclipped, energy
-
-
-@njit(**_JIT)
 def station_input(
     x: np.ndarray, pk: tuple, gain: float, u_prev: np.ndarray, du_max: float, u_max: float
 ):
     """The station-keeping backup at x after ``u_prev``: ``(u, unclipped, energy)``.
 
-    The rollout's own arithmetic (bit for bit its backup at the same state).
+    ``B^+ (n(x) - K M zeta)`` clipped into the box around ``u_prev``, with the kinetic
+    energy 0.5 zeta^T M zeta [J] (ground frame). The rollout's own arithmetic (bit for
+    bit its backup at the same state).
     """
-    ws = dyn.make_workspace(pk)
-    cws = _cert_workspace(pk)
-    dyn.assemble_ws(x, pk, ws)
-    dyn.jacobians_ws(pk, ws)
-    _actuation_ws(pk, ws, cws)
-    u = np.empty(u_prev.shape[0])
-    bias = np.empty(6 + pk[packed.AXES].shape[0])
-    unclipped, energy = _station_ws(x, pk, ws, cws, gain, u_prev, du_max, u_max, bias, u)
-    return u, unclipped, energy
+    return backup_input(x, pk, True, gain, u_prev, du_max, u_max)
 
 
 @njit(**_JIT)
@@ -214,11 +149,7 @@ def hold_terms(x: np.ndarray, pk: tuple):
     n = pk[packed.AXES].shape[0]
     xr = x.copy()
     xr[7 + n :] = 0.0
-    ws = dyn.make_workspace(pk)
-    cws = _cert_workspace(pk)
-    dyn.assemble_ws(xr, pk, ws)
-    dyn.jacobians_ws(pk, ws)
-    _actuation_ws(pk, ws, cws)
+    ws, _ = _backup_terms(xr, pk)
     bias = np.empty(6 + n)
     dyn.bias_ws(pk, ws, bias)
     return ws[dyn.WS_B].copy(), bias, ws[dyn.WS_M].copy()
@@ -248,58 +179,9 @@ def station_rollout(
     Returns ``(code, min_margin, steps)``: code 0 certified, 1 barrier, 2 horizon,
     3 diverged.
     """
-    dt, n_sub, method, pk, u_max, du_max = plant
-    gain, tail_factor, max_steps = backup
-    ee_offset = safe_set[0]
-    nb = margins.shape[1]
-    k = safe_set[1].shape[0]
-    h = dt / n_sub
-    ws = dyn.make_workspace(pk)
-    cws = _cert_workspace(pk)
-    vals = np.empty(nb)
-    gaps = np.empty(nb)
-    bias = np.empty(6 + pk[packed.AXES].shape[0])
-    x = x0.copy()
-    xn = np.empty(x.shape[0])
-    u = u0.copy()
-    u_next = np.empty(u.shape[0])
-    dyn.assemble_ws(x, pk, ws)
-    dyn.factor_ws(ws)
-    lowest = np.inf
-    for step in range(max_steps):
-        plan[step, :] = u
-        period = np.inf
-        for _ in range(n_sub):
-            integ.substep_ws(x, u, h, method, pk, ws, xn, True)
-            x, xn = xn, x
-            for i in range(x.shape[0]):
-                if not math.isfinite(x[i]):
-                    period_min[step] = period
-                    return 3, lowest, step + 1
-            dyn.assemble_ws(x, pk, ws)
-            dyn.factor_ws(ws)
-            dyn.jacobians_ws(pk, ws)
-            _barriers_ws(x, pk, ws, cws, safe_set, vals)
-            for i in range(nb):
-                gap = vals[i] - margins[step, i]
-                if gap < period:
-                    period = gap
-            if period < lowest:
-                lowest = period
-            if lowest < 0.0:
-                period_min[step] = period
-                return 1, lowest, step + 1
-        period_min[step] = period
-        states[step, :] = x
-        unclipped, energy = _station_ws(x, pk, ws, cws, gain, u, du_max, u_max, bias, u_next)
-        if unclipped:
-            scale = tail_factor * math.sqrt(2.0 * max(energy, 0.0)) / gain
-            for i in range(nb):
-                gaps[i] = vals[i] - terminal[step, i]
-            if _tail_holds_ws(x, pk, ws, cws, ee_offset, gaps, k, scale):
-                return 0, lowest, step + 1
-        u, u_next = u_next, u
-    return 2, lowest, max_steps
+    return _rollout_core(
+        x0, u0, plant, safe_set, True, backup, margins, terminal, plan, period_min, states
+    )
 
 
 # ------------------------------------------------------------ error tube
@@ -409,7 +291,7 @@ def hold_input(plant: PlantSpec, x: np.ndarray) -> tuple[np.ndarray, bool]:
 
 
 # ------------------------------------------------------------ certifier
-class RobustCertifier:
+class RobustCertifier(_CertifierBase):
     """Certify inputs with the station-keeping backup in the estimated current.
 
     Duck-types :class:`~aiauv_gym.wrappers.certificate.BackupCertifier` for
@@ -425,6 +307,8 @@ class RobustCertifier:
         tail_factor: Safety factor of the tail bound.
         max_steps: Longest rollout [control periods].
     """
+
+    _STATION = True  # the station-keeping backup (:func:`station_input`)
 
     def __init__(
         self,
@@ -447,10 +331,8 @@ class RobustCertifier:
         kwargs.update({} if spec.observer is None else dict(spec.observer))
         self.observer = DisturbanceObserver(env.model, self.nominal.dt, **kwargs)
         self._env = env
-        m, ns = self.nominal.n_inputs, self.nominal.n_state
-        self._plan = np.zeros((self.max_steps, m))
-        self._period_min = np.zeros(self.max_steps)
-        self._states = np.zeros((self.max_steps, ns))
+        self._u_max, self._du_max = self.nominal.u_max, self.nominal.du_max
+        self._alloc_buffers(self.nominal.n_inputs, self.nominal.n_state)
         self.set_safe_set(env.safe_set)
         self.reset()
 
@@ -508,30 +390,6 @@ class RobustCertifier:
             "current_bound": self.current_bound,
             "viable": self._viable,
         }
-
-    # ----------------------------------------------------- safe set API
-    def set_safe_set(self, safe_set: SafeSet) -> None:
-        """Certify against ``safe_set`` from now on."""
-        self.safe_set = safe_set
-        self._set_args = safe_set.kernel_args().as_tuple()
-        self._margins = safe_set.margin_vector(self._margin_by_kind)
-
-    def set_obstacles(self, obstacles, obstacle_margin: float) -> None:
-        """Install other obstacles (centre [m], radius [m]) and their margin [m]."""
-        self.set_safe_set(self.safe_set.with_obstacles(obstacles, obstacle_margin))
-
-    @property
-    def margins(self) -> np.ndarray:
-        """The base margin of every barrier (under the tube), canonical order."""
-        return self._margins.copy()
-
-    def barrier_values(self, x: np.ndarray) -> np.ndarray:
-        """The env's barrier values at x, by the certificate's kernel."""
-        from aiauv_gym.wrappers.certificate import barrier_values
-
-        vals = np.empty(self._margins.shape[0])
-        barrier_values(np.asarray(x, dtype=np.float64), self._pk, self._set_args, vals)
-        return vals
 
     # --------------------------------------------------------- margins
     def _state_terms(self, x: np.ndarray) -> dict[str, Any]:
@@ -703,18 +561,7 @@ class RobustCertifier:
             self._period_min,
             self._states,
         )
-        completed = steps if code in (0, 2) else steps - 1
-        states = self._states[:completed].copy()
-        return Certificate(
-            code == 0,
-            float(lowest),
-            int(steps),
-            _REASONS[code],
-            self._plan[:steps].copy(),
-            self._period_min[:steps].copy(),
-            states[0].copy() if completed else None,
-            states,
-        )
+        return self._result(code, lowest, steps)
 
     def continuation(self, x, u_prev, margins=None) -> None:
         """No plan continuation: the estimate changes between steps (always ``None``)."""
@@ -723,18 +570,6 @@ class RobustCertifier:
     def share_prediction(self, model, x, u, next_state) -> bool:
         """Never: the certificate's model (estimated current) is not the env's plant."""
         return False
-
-    def brake(self, x: np.ndarray, u_prev: np.ndarray) -> np.ndarray:
-        """The station-keeping backup input at x after ``u_prev`` (inside the box)."""
-        u, *_ = station_input(
-            np.asarray(x, dtype=np.float64),
-            self._pk,
-            self.brake_rate,
-            np.asarray(u_prev, dtype=np.float64),
-            self.nominal.du_max,
-            self.nominal.u_max,
-        )
-        return u
 
     def certify_start(self, x: np.ndarray, u_prev: np.ndarray) -> Certificate:
         """Whether a start is certified for every current the spec allows.
