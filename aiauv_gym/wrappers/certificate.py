@@ -308,7 +308,7 @@ def _backup_ws(
     return _least_norm_in_box(ws, cws, tau, y, u_prev, du_max, u_max, u), energy
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def _backup_terms(x: np.ndarray, pk: tuple):
     """Workspaces ``(ws, cws)`` holding the model terms, B and G's factor at x."""
     ws = dyn.make_workspace(pk)
@@ -317,6 +317,15 @@ def _backup_terms(x: np.ndarray, pk: tuple):
     dyn.jacobians_ws(pk, ws)
     _actuation_ws(pk, ws, cws)
     return ws, cws
+
+
+@njit(**_INLINE)
+def _backup_at(x, pk, station, gain, u_prev, du_max, u_max):
+    """:func:`backup_input`'s body (inlined into it and :func:`brake_input`)."""
+    ws, cws = _backup_terms(x, pk)
+    u = np.empty(u_prev.shape[0])
+    unclipped, energy = _backup_ws(x, pk, ws, cws, gain, u_prev, du_max, u_max, u, station)
+    return u, unclipped, energy
 
 
 @njit(**_JIT)
@@ -335,10 +344,7 @@ def backup_input(
     instead of the brake. The rollout's own arithmetic (bit for bit its backup at the
     same state).
     """
-    ws, cws = _backup_terms(x, pk)
-    u = np.empty(u_prev.shape[0])
-    unclipped, energy = _backup_ws(x, pk, ws, cws, gain, u_prev, du_max, u_max, u, station)
-    return u, unclipped, energy
+    return _backup_at(x, pk, station, gain, u_prev, du_max, u_max)
 
 
 @njit(**_JIT)
@@ -356,7 +362,7 @@ def brake_input(
     kinetic energy 0.5 zeta^T M zeta [J] at x. The rollout's own arithmetic (bit for
     bit its brake at the same state).
     """
-    return backup_input(x, pk, False, gain, u_prev, du_max, u_max)
+    return _backup_at(x, pk, False, gain, u_prev, du_max, u_max)
 
 
 @njit(**_INLINE)
