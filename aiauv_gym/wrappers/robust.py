@@ -240,7 +240,7 @@ def barrier_lipschitz(plant: PlantSpec, safe_set: SafeSet, theta: np.ndarray, fa
 
     ``dq`` per generalised coordinate (base position [m], base attitude [rad], joints
     [rad]). Obstacle: ``|dp_e| <= ||dq_pos|| + r_0 ||dq_att|| + sum_j r_j |dq_j|`` with
-    ``r_j`` the longest distance from joint j (r_0: the base origin) to the end
+    :math:`r_j` the longest distance from joint j (r_0: the base origin) to the end
     effector (the sum of the link lengths after it and the tool offset), valid in every
     configuration; obstacles take the sum of the three position and attitude entries
     (``||.||_2 <= ||.||_1``). Joint limits: 1 on their joint. Actuation index:
@@ -398,7 +398,7 @@ class RobustCertifier(_CertifierBase):
         The current's part of the tube is computed here: per DOF (for the joint and
         actuation-index barriers) and, for the obstacles, as the end effector's own
         displacement: per axis j of the current error, the signed tube ``E_j(t)`` of
-        the acceleration error ``A_j`` mapped by the end-effector Jacobian, ``P_j(t) =
+        the acceleration error :math:`A_j` mapped by the end-effector Jacobian, ``P_j(t) =
         J_p E_j(t)``; for any error of norm <= dv, ``||sum_j d_j P_j|| <=
         sqrt(sum_j ||P_j||^2)`` (the larger sign per axis).
         """
