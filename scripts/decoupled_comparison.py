@@ -30,11 +30,7 @@ README = ROOT / "README.md"
 START, END = "<!-- decoupled:start -->", "<!-- decoupled:end -->"
 #: The README's short table (written only where README.md has these markers).
 README_START, README_END = "<!-- decoupled-table:start -->", "<!-- decoupled-table:end -->"
-README_VARIANTS = (
-    "thesis scenario (u_max 50, du_max 0.1)",
-    "du_max 0.05 (rate bound 2x tighter)",
-    "du_max 1.0 (rate bound 10x looser)",
-)
+README_VARIANTS = ("thesis scenario (u_max 50, du_max 0.1)",)
 #: (label, controller, config overrides of the controller): the table's controllers.
 CONTROLLERS: tuple[tuple[str, str, dict[str, Any]], ...] = (
     ("hierarchical", "hierarchical", {}),
@@ -100,7 +96,7 @@ def table(runs: list[dict[str, Any]]) -> str:
 
 
 def readme_table(runs: list[dict[str, Any]]) -> str:
-    """The README's short table: strict priority, barriers and saturation, three variants."""
+    """The README's short table: strict priority, barriers and saturation, the thesis variant."""
     lines = [
         "| variant | controller | max EE tracking error 380-400 s [mm] | min barrier | "
         "reachable segments tracked | steps with an input on its box [%] |",
