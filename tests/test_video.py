@@ -17,7 +17,7 @@ def test_record_video_writes_an_mp4(tmp_path):
     env = RecordVideo(env, str(tmp_path), episode_trigger=lambda e: True, disable_logger=True)
     env.reset(seed=0)
     for _ in range(5):
-        env.step(np.zeros(15, np.float32))
+        env.step(np.zeros(env.action_space.shape, np.float32))
     env.close()
     videos = list(tmp_path.glob("*.mp4"))
     assert len(videos) == 1 and videos[0].stat().st_size > 1000
