@@ -20,12 +20,13 @@ violates when some barrier is below -1e-3 at a control sample or model substep. 
 ``--reference-success`` runs the reference controller in its recommended in-current
 configuration (``ReferencePolicy(env, "hierarchical", disturbance="observer",
 base_attitude=True, barrier_rows="rate_aware")``) through full episodes, alone and
-through ``SafetyFilter(env, robust=True)``: success, violating steps (some barrier
+through ``SafetyFilter(env, robust=True)`` (``--filters``: also the velocity-only
+station keeping of earlier versions): success, violating steps (some barrier
 < -1e-3 at a control sample), the share of inputs the filter passed unchanged and its
 uncertified steps, per condition. Writes ``reference_success.json`` and ``.md``:
 
     python benchmarks/filter_robustness.py --reference-success --seeds 8 --steps 600 \
-        --out runs/robust
+        --filters none robust robust-velocity-only --workers 2 --out runs/robust
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import gymnasium as gym
@@ -48,7 +50,7 @@ from aiauv_gym.cli_types import DefaultsHelpFormatter, positive_int
 from aiauv_gym.envs.ocean import DEFAULT_SENSOR_NOISE, ObservationNoise
 from aiauv_gym.model import VehicleParams
 from aiauv_gym.model.current import GaussMarkovCurrent
-from aiauv_gym.wrappers import SafetyFilter
+from aiauv_gym.wrappers import RobustSpec, SafetyFilter
 from aiauv_gym.wrappers.falsifier import KINDS, attack
 from baselines import ReferencePolicy
 
@@ -225,81 +227,127 @@ def reference_success_conditions() -> dict[str, dict]:
     }
 
 
+FILTERS = {
+    "none": None,
+    "robust": RobustSpec(),
+    "robust-velocity-only": RobustSpec(hold_configuration=False),
+    "robust-mismatch-0.15": RobustSpec(mismatch=0.15),
+    "robust-mismatch-0.05": RobustSpec(mismatch=0.05),
+}
+"""``--filters`` of ``--reference-success``: no filter, ``robust=True`` (its backup holds
+the configuration), the velocity-only station keeping of earlier versions, and
+``robust=True`` with tighter mismatch bounds (``RobustSpec(mismatch=...)``)."""
+
+
+def reference_episode(
+    cond: str, filt: str, seed: int, steps: int, filter_kwargs: dict | None = None
+) -> dict:
+    """One episode of ``--reference-success``: success, violations, the filter's sources."""
+    kwargs = dict(reference_success_conditions()[cond])
+    if kwargs.get("current") == "directions":
+        kwargs["current"] = _direction(45.0 * (seed % 8), 0.25)
+    env = gym.make(ENV, action_mode="inputs", **kwargs)
+    spec = FILTERS[filt]
+    if spec is not None:
+        env = SafetyFilter(env, robust=spec, **(filter_kwargs or {}))
+    policy = ReferencePolicy(
+        env, "hierarchical", disturbance="observer", base_attitude=True, barrier_rows="rate_aware"
+    )
+    out = {"condition": cond, "filter": filt, "seed": seed, "refused": False}
+    try:
+        obs, _ = env.reset(seed=seed)
+    except Exception as exc:  # no start certified under the bounds
+        out.update(refused=True, error=str(exc))
+        return out
+    bad = passed = uncert = total = 0
+    lowest = np.inf
+    for _ in range(steps):
+        obs, _, term, trunc, info = env.step(policy.predict(obs)[0])
+        total += 1
+        bad += int(info["min_barrier"] < -1e-3)
+        lowest = min(lowest, float(info["min_barrier"]))
+        if spec is not None:
+            passed += int(info["safety"]["source"] == "nominal")
+            uncert += int(not info["safety"]["certified"])
+        if term or trunc:
+            break
+    env.close()
+    out.update(
+        success=bool(info["is_success"]),
+        violating_steps=bad,
+        lowest=lowest,
+        passed=passed,
+        uncertified=uncert,
+        steps=total,
+    )
+    return out
+
+
 def reference_success(args: argparse.Namespace) -> None:
     """The in-current reference controller alone and through the robust filter."""
-    rows = []
     t0 = time.perf_counter()
-    jobs = [(c, f) for c in reference_success_conditions() for f in (False, True)]
-    for cond, filtered in tqdm(jobs, desc="reference"):
-        ok = viol_eps = viol = passed = uncert = total = 0
-        refused = 0
-        for seed in range(args.seeds):
-            kwargs = dict(reference_success_conditions()[cond])
-            if kwargs.get("current") == "directions":
-                kwargs["current"] = _direction(45.0 * (seed % 8), 0.25)
-            env = gym.make(ENV, action_mode="inputs", **kwargs)
-            if filtered:
-                env = SafetyFilter(env, robust=True)
-            policy = ReferencePolicy(
-                env,
-                "hierarchical",
-                disturbance="observer",
-                base_attitude=True,
-                barrier_rows="rate_aware",
+    conds = args.conditions or list(reference_success_conditions())
+    fkw = {} if args.brake_rate is None else {"brake_rate": args.brake_rate}
+    jobs = [
+        (c, f, seed, args.steps, fkw)
+        for c in conds
+        for f in args.filters
+        for seed in range(args.seeds)
+    ]
+    with ProcessPoolExecutor(args.workers) as pool:
+        futures = [pool.submit(reference_episode, *job) for job in jobs]
+        episodes = [f.result() for f in tqdm(futures, desc="reference episodes")]
+    rows = []
+    for cond in conds:
+        for filt in args.filters:
+            eps = [e for e in episodes if e["condition"] == cond and e["filter"] == filt]
+            run = [e for e in eps if not e["refused"]]
+            total = sum(e["steps"] for e in run)
+            filtered = FILTERS[filt] is not None
+            rows.append(
+                {
+                    "condition": cond,
+                    "filter": filt,
+                    "episodes": len(run),
+                    "refused": len(eps) - len(run),
+                    "success": sum(e["success"] for e in run),
+                    "violating_episodes": sum(e["violating_steps"] > 0 for e in run),
+                    "violating_steps": sum(e["violating_steps"] for e in run),
+                    "lowest": min((e["lowest"] for e in run), default=None),
+                    "passed_unchanged": (
+                        sum(e["passed"] for e in run) / total if filtered and total else None
+                    ),
+                    "uncertified": sum(e["uncertified"] for e in run) if filtered else None,
+                    "steps": total,
+                }
             )
-            try:
-                obs, _ = env.reset(seed=seed)
-            except Exception as exc:  # no start certified under the bounds
-                refused += 1
-                tqdm.write(f"{cond} seed {seed}: {exc}")
-                continue
-            bad = 0
-            for _ in range(args.steps):
-                obs, _, term, trunc, info = env.step(policy.predict(obs)[0])
-                total += 1
-                bad += int(info["min_barrier"] < -1e-3)
-                if filtered:
-                    passed += int(info["safety"]["source"] == "nominal")
-                    uncert += int(not info["safety"]["certified"])
-                if term or trunc:
-                    break
-            ok += bool(info["is_success"])
-            viol += bad
-            viol_eps += bad > 0
-            env.close()
-        rows.append(
-            {
-                "condition": cond,
-                "filter": "robust" if filtered else "none",
-                "episodes": args.seeds - refused,
-                "refused": refused,
-                "success": ok,
-                "violating_episodes": viol_eps,
-                "violating_steps": viol,
-                "passed_unchanged": passed / total if filtered and total else None,
-                "uncertified": uncert if filtered else None,
-                "steps": total,
-            }
-        )
-        tqdm.write(json.dumps(rows[-1]))
-    meta = {"seeds": args.seeds, "steps": args.steps, "wall_s": time.perf_counter() - t0}
-    (args.out / "reference_success.json").write_text(json.dumps({"rows": rows, **meta}, indent=1))
+    meta = {
+        "seeds": args.seeds,
+        "steps": args.steps,
+        "filter_kwargs": fkw,
+        "wall_s": time.perf_counter() - t0,
+    }
+    out = {"rows": rows, "episodes": episodes, **meta}
+    (args.out / "reference_success.json").write_text(json.dumps(out, indent=1))
     lines = [
         f'Reach, `ReferencePolicy(env, "hierarchical", disturbance="observer", '
         f'base_attitude=True, barrier_rows="rate_aware")`, {args.seeds} seeded episodes of '
         f"up to {args.steps} steps per row (the current along 45 deg * (seed mod 8)); "
-        "violating: some barrier < -1e-3 at a control sample.",
+        "violating: some barrier < -1e-3 at a control sample. Filters: `none`, `robust` "
+        "(`SafetyFilter(env, robust=True)`, its backup holding the configuration), "
+        "`robust-velocity-only` (`RobustSpec(hold_configuration=False)`).",
         "",
         "| condition | filter | success | episodes with a violating step | violating steps "
-        "| input passed unchanged | uncertified steps |",
-        "|---|---|---|---|---|---|---|",
+        "| lowest barrier | input passed unchanged | uncertified steps |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         share = "-" if r["passed_unchanged"] is None else f"{100 * r['passed_unchanged']:.0f} %"
         unc = "-" if r["uncertified"] is None else str(r["uncertified"])
+        low = "-" if r["lowest"] is None else f"{r['lowest']:.3f}"
         lines.append(
             f"| {r['condition']} | {r['filter']} | {r['success']} of {r['episodes']} | "
-            f"{r['violating_episodes']} | {r['violating_steps']} | {share} | {unc} |"
+            f"{r['violating_episodes']} | {r['violating_steps']} | {low} | {share} | {unc} |"
         )
     (args.out / "reference_success.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
@@ -338,6 +386,25 @@ def main() -> None:
         "--reference-success",
         action="store_true",
         help="the in-current reference controller alone and through robust=True",
+    )
+    parser.add_argument(
+        "--filters",
+        nargs="+",
+        choices=sorted(FILTERS),
+        default=["none", "robust"],
+        help="--reference-success: the filters to compare",
+    )
+    parser.add_argument(
+        "--workers", type=positive_int, default=1, help="--reference-success: processes"
+    )
+    parser.add_argument(
+        "--conditions",
+        nargs="+",
+        choices=sorted(reference_success_conditions()),
+        help="--reference-success: the conditions (default: all)",
+    )
+    parser.add_argument(
+        "--brake-rate", type=float, help="--reference-success: the filters' brake_rate K [1/s]"
     )
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)

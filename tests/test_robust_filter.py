@@ -10,7 +10,15 @@ from aiauv_gym.registration import register_envs
 from aiauv_gym.wrappers import RobustSpec, SafetyFilter
 from aiauv_gym.wrappers.certificate import predict
 from aiauv_gym.wrappers.falsifier import attack
-from aiauv_gym.wrappers.robust import error_tube, hold_input, station_input
+from aiauv_gym.wrappers.robust import (
+    error_tube,
+    hold_backup_input,
+    hold_decay_shapes,
+    hold_error,
+    hold_error_tube,
+    hold_input,
+    station_input,
+)
 
 register_envs()
 REACH = "aiauv_gym/AIAUVReach-v1"
@@ -49,10 +57,11 @@ def test_the_same_attack_violates_without_robust():
 def test_start_outside_the_certified_set_is_resampled():
     raw = mk(current=tuple(DIAGONAL)).unwrapped
     raw.reset(seed=3)
-    # an obstacle 1 cm outside the env's own reset margin from the end effector
+    # an obstacle 3 mm outside the env's own reset margin from the end effector (1 cm
+    # is certified: the configuration-holding backup's tube at rest is below 1 cm)
     p_e = raw.context.ee_position
     radius = 0.2
-    dist = radius + raw.obstacle_margin + raw.reset_margin + 0.01
+    dist = radius + raw.obstacle_margin + raw.reset_margin + 0.003
     options = {"obstacles": [(p_e + dist * np.array([1.0, 0.0, 0.0]), radius)]}
     raw.reset(seed=3, options=options)
     start = raw.state
@@ -204,14 +213,17 @@ def test_compiled_margins_match_the_numpy_reference():
     from aiauv_gym.wrappers.robust import _tube_rows
 
     steps, nb = robust.max_steps, robust.margins.shape[0]
-    for u in (np.zeros(15), rng.uniform(-5, 5, 15)):
+    hold_q = x[:15] + rng.uniform(-0.02, 0.02, 15)  # a held point the plant drifted from
+    for u, hold in ((np.zeros(15), None), (rng.uniform(-5, 5, 15), None), (np.zeros(15), hold_q)):
         rows, terminal = np.empty((steps, nb)), np.empty((steps, nb))
+        e1 = robust._hold_start(x, u, hold, fast)
+        assert np.any(e1 > 0) == (hold is not None)
         _tube_rows(
             x[15:], u, fast["minv_b"], fast["hold_signed"], fast["lipschitz"],
             fast["current_rows"], fast["noise_obstacle"], robust._profiles(),
-            *robust._noise, robust._tube_settings(), robust.margins, rows, terminal,
+            *robust._noise, e1, robust._tube_settings(), robust.margins, rows, terminal,
         )  # fmt: skip
-        want = robust.margins[None, :] + robust.tube(x, u, ref)
+        want = robust.margins[None, :] + robust.tube(x, u, ref, hold)
         np.testing.assert_allclose(rows, want[:steps], rtol=1e-9, atol=1e-12)
         np.testing.assert_allclose(terminal, want[steps:], rtol=1e-9, atol=1e-12)
 
@@ -252,3 +264,131 @@ def test_kernel_holding_input_is_the_least_squares_one():
     want, _ = hold_input(robust.plant, x)
     np.testing.assert_allclose(u_hold, want, rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(b @ u_hold, bias0, rtol=1e-9, atol=1e-9)
+
+
+# ------------------------------------------------------- the configuration hold
+def _rotation(q):
+    """World-from-body rotation of a scalar-first unit quaternion (SciPy: scalar last)."""
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_quat([q[1], q[2], q[3], q[0]]).as_matrix()
+
+
+def test_hold_error_is_the_configuration_error_in_zetas_coordinates():
+    env = mk().unwrapped
+    env.reset(seed=2)
+    x = env.state.copy()
+    hold_q = x[:15].copy()
+    e = np.empty(14)
+    hold_error(x, hold_q, e)
+    assert np.all(e == 0.0)
+    rng = np.random.default_rng(0)
+    y = x.copy()
+    d, dtheta = rng.normal(0, 0.1, 3), rng.normal(0, 0.05, 8)
+    phi = rng.normal(0, 0.2, 3)  # a body-frame rotation vector
+    half = 0.5 * np.linalg.norm(phi)
+    dq = np.concatenate([[np.cos(half)], np.sin(half) * phi / np.linalg.norm(phi)])
+    from aiauv_gym.model.rotations import quat_multiply
+
+    y[:3] += d
+    y[3:7] = quat_multiply(x[3:7], dq)
+    y[7:15] += dtheta
+    hold_error(y, hold_q, e)
+    np.testing.assert_allclose(e[:3], _rotation(y[3:7]).T @ d, atol=1e-12)
+    # 2 sgn(eta) eps of the relative quaternion: 2 sin(|phi|/2) along phi
+    np.testing.assert_allclose(e[3:6], 2 * np.sin(half) * phi / np.linalg.norm(phi), atol=1e-12)
+    np.testing.assert_allclose(e[6:], dtheta, atol=1e-15)
+    # along the motion e_dot = zeta at e = 0 (finite difference over 1 ms of the model)
+    z = x.copy()
+    z[15:] = rng.normal(0, 0.2, 14)
+    plant = env.plant_spec
+    z1 = predict(z, np.zeros(15), (1e-3, 1, plant.method, plant.params, 1e9, 1e9))
+    hold_error(z1, z[:15], e)
+    zeta_mid = 0.5 * (z[15:] + z1[15:])
+    np.testing.assert_allclose(e / 1e-3, zeta_mid, rtol=0, atol=5e-4)
+
+
+@pytest.mark.parametrize("gain", [8.0, 16.0])
+def test_hold_tube_bounds_every_forcing_inside_it(gain):
+    """Signed forcings and initial errors inside the bounds stay inside the tube.
+
+    The error under the sampled backup (its correction computed at each period start
+    and held), integrated finely; K = 16 is where the sampled loop oscillates.
+    """
+    rng = np.random.default_rng(3)
+    nd, dt, steps = 3, 0.1, 25
+    kp = gain * gain / 4
+    bounds = [rng.uniform(0, 1, nd) for _ in range(7)]
+    tube = hold_error_tube(dt, steps, gain, *bounds)
+    assert np.all(np.diff(tube, axis=0) >= 0)
+    shapes = hold_decay_shapes(dt, steps, gain)
+    e_q0, e_z0, a_f, a_c, a_z, a_r, a_e = bounds
+    sub = 400
+    h = dt / sub
+    for trial in range(4):
+        signs = rng.choice([-1.0, 1.0], (6, nd)) if trial else np.ones((6, nd))
+        freq = rng.uniform(0, 8, (5, nd)) if trial else np.zeros((5, nd))
+        eq, ez = signs[0] * e_q0, signs[1] * e_z0
+        worst = np.abs(eq)
+        for s in range(steps):
+            c = np.zeros(nd) if s == 0 else -kp * eq - gain * ez
+            for i in range(sub):
+                t = s * dt + (i + 0.5) * h
+                if s == 0:
+                    a = signs[2] * a_f * np.cos(freq[0] * t)
+                else:
+                    tau = t - dt
+                    a = (
+                        signs[3] * a_c * np.cos(freq[1] * tau)
+                        + signs[4] * a_z * shapes[0, s] * np.cos(freq[2] * tau)
+                        + a_r * (dt + tau) * np.cos(freq[3] * tau)
+                        + signs[5] * a_e * shapes[1, s] * np.cos(freq[4] * tau)
+                    )
+                acc = c + a
+                eq, ez = eq + h * ez + 0.5 * h * h * acc, ez + h * acc
+                worst = np.maximum(worst, np.abs(eq))
+            assert np.all(worst <= tube[s] * (1 + 2e-3) + 1e-9), (trial, s)
+    # the decay shapes are the model's own acceleration under the sampled backup
+    e, z = 0.0, 1.0
+    for s in range(1, 6):
+        c = -kp * e - gain * z
+        assert abs(c) == pytest.approx(shapes[0, s])
+        e, z = e + dt * z + 0.5 * dt * dt * c, z + dt * c
+
+
+def test_hold_backup_settles_where_the_velocity_only_backup_creeps():
+    """The mechanism of docs/safety.md "Full episodes": a persistent unmodelled force.
+
+    The backup's model is nominal in the true current; the plant has -15 % masses and
+    +15 % damping and thrust. Under the velocity-only station keeping the plant creeps
+    away from where it started; holding the configuration it settles nearby.
+    """
+    current = (0.25 * np.cos(np.pi / 4), 0.25 * np.sin(np.pi / 4), 0.0)
+    plant_params = VehicleParams.eelume().perturbed(
+        mass=0.85, added_mass=0.85, damping=1.15, thruster_gains=1.15
+    )
+    env = mk(current=current, plant_params=plant_params).unwrapped
+    env.reset(seed=1)
+    model = env.plant_spec.with_current(current)  # nominal, told the true current
+    truth = env.plant  # the mismatched plant
+    from aiauv_gym.control.plant import PlantSpec
+
+    true_args = PlantSpec.of(truth, env.dt, env.rate_limit, env.sigma_min).kernel_args()
+    drift = {}
+    for hold in (True, False):
+        x = env.state.copy()
+        x[15:] = 0.0
+        x0, u, e = x.copy(), np.zeros(15), np.empty(14)
+        history = []
+        for _ in range(100):  # 10 s
+            if hold:
+                u, *_ = hold_backup_input(x, model.params, 8.0, 16.0, x0[:15], u, 100.0, 50.0)
+            else:
+                u, *_ = station_input(x, model.params, 8.0, u, 100.0, 50.0)
+            x = predict(x, u, true_args)
+            hold_error(x, x0[:15], e)
+            history.append(np.abs(e).max())
+        drift[hold] = np.array(history)
+    assert drift[False][-1] > 5 * drift[True][-1]
+    assert drift[True][-1] <= 1.02 * drift[True][-20]  # settled: not growing
+    assert drift[False][-1] > 1.15 * drift[False][-20]  # still creeping (linearly: 10/8)

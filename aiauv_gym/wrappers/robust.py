@@ -60,12 +60,19 @@ from aiauv_gym.control.safe_set import SafeSet
 from aiauv_gym.errors import ConfigurationError
 from aiauv_gym.model import actuation as act
 from aiauv_gym.model import dynamics as dyn
+from aiauv_gym.model import integrators as integ
 from aiauv_gym.model import packed
 from aiauv_gym.wrappers.certificate import (
     Certificate,
     _backup_terms,
+    _barriers_ws,
+    _cert_workspace,
     _CertifierBase,
+    _least_norm_in_box,
+    _momentum_ws,
     _rollout_core,
+    _same_bits,
+    _tail_holds_ws,
     backup_input,
     predict,
 )
@@ -101,6 +108,11 @@ class RobustSpec:
             (the next steps' certificates, with a better estimate, take over).
         observer: Keyword arguments of the
             :class:`~aiauv_gym.control.disturbance.DisturbanceObserver`.
+        hold_configuration: The backup also holds the configuration where it began
+            (:func:`hold_backup_input`: a critically damped PD on the generalised
+            coordinates, stiffness ``(K/2)^2``), so that under a persistent force the
+            model misses the plant settles at a bounded offset instead of creeping;
+            ``False``: the velocity-only station keeping of :func:`station_input`.
     """
 
     current_speed: float = 0.3
@@ -111,6 +123,7 @@ class RobustSpec:
     lipschitz_factor: float = 1.5
     hold_time: float = 1.0
     observer: Any = None
+    hold_configuration: bool = True
 
     def __post_init__(self) -> None:
         for name in ("current_speed", "current_rate", "mismatch", "noise_sigmas", "hold_time"):
@@ -182,6 +195,202 @@ def station_rollout(
     return _rollout_core(
         x0, u0, plant, safe_set, True, backup, margins, terminal, plan, period_min, states
     )
+
+
+@njit(**_JIT)
+def hold_error(x: np.ndarray, hold_q: np.ndarray, e: np.ndarray) -> None:
+    """The configuration error of x from ``hold_q`` in zeta's coordinates, into ``e``.
+
+    ``hold_q`` is a configuration (position [m], unit quaternion scalar first, joint
+    angles [rad]; shape (7+n,)). ``e`` (shape (6+n,)): the base position error in the
+    body frame ``R^T (p - p_h)`` [m], the attitude error ``2 sgn(eta_e) eps_e`` of
+    ``q_e = q_h^* q`` [rad] (a rotation vector to first order) and the joint errors
+    [rad]. Along the motion ``e_dot = zeta`` to first order in e (the base's is
+    ``v - w x e_p``).
+    """
+    n = e.shape[0] - 6
+    w, ux, uy, uz = x[3], x[4], x[5], x[6]
+    nq = math.sqrt(w * w + ux * ux + uy * uy + uz * uz)
+    w, ux, uy, uz = w / nq, ux / nq, uy / nq, uz / nq
+    dx, dy, dz = x[0] - hold_q[0], x[1] - hold_q[1], x[2] - hold_q[2]
+    # R^T d = d - 2 w (u x d) + 2 u x (u x d)
+    c1x, c1y, c1z = uy * dz - uz * dy, uz * dx - ux * dz, ux * dy - uy * dx
+    c2x, c2y, c2z = uy * c1z - uz * c1y, uz * c1x - ux * c1z, ux * c1y - uy * c1x
+    e[0] = dx - 2.0 * w * c1x + 2.0 * c2x
+    e[1] = dy - 2.0 * w * c1y + 2.0 * c2y
+    e[2] = dz - 2.0 * w * c1z + 2.0 * c2z
+    wh, hx, hy, hz = hold_q[3], hold_q[4], hold_q[5], hold_q[6]
+    nh = math.sqrt(wh * wh + hx * hx + hy * hy + hz * hz)
+    wh, hx, hy, hz = wh / nh, -hx / nh, -hy / nh, -hz / nh  # the conjugate
+    we = wh * w - (hx * ux + hy * uy + hz * uz)
+    sign = 2.0 if we >= 0.0 else -2.0
+    e[3] = sign * (wh * ux + w * hx + hy * uz - hz * uy)
+    e[4] = sign * (wh * uy + w * hy + hz * ux - hx * uz)
+    e[5] = sign * (wh * uz + w * hz + hx * uy - hy * ux)
+    for j in range(n):
+        e[6 + j] = x[7 + j] - hold_q[7 + j]
+
+
+@njit(**_JIT)
+def _hold_backup_ws(
+    x: np.ndarray,
+    pk: tuple,
+    ws: tuple,
+    cws: tuple,
+    gain: float,
+    kp: float,
+    hold_q: np.ndarray,
+    e: np.ndarray,
+    me: np.ndarray,
+    u_prev: np.ndarray,
+    du_max: float,
+    u_max: float,
+    u: np.ndarray,
+):
+    """:func:`hold_backup_input` into ``u`` from the model terms at x (``ws``, ``cws``).
+
+    ``e`` and ``me`` are scratch (6+n,). Returns ``(unclipped, energy, quad)``: the
+    kinetic energy 0.5 zeta^T M zeta [J] and ``e^T M e`` of the hold error.
+    """
+    vec = cws[2]
+    mz, tau, y, bias = vec[0], vec[1], vec[2], vec[4]
+    nd = mz.shape[0]
+    dyn.bias_ws(pk, ws, bias)
+    energy = _momentum_ws(x, pk, ws, mz)
+    hold_error(x, hold_q, e)
+    m_mat = ws[dyn.WS_M]
+    quad = 0.0
+    for i in range(nd):
+        acc = 0.0
+        for j in range(nd):
+            acc += m_mat[i, j] * e[j]
+        me[i] = acc
+        quad += e[i] * acc
+    for i in range(nd):
+        tau[i] = bias[i] - gain * mz[i] - kp * me[i]
+    return _least_norm_in_box(ws, cws, tau, y, u_prev, du_max, u_max, u), energy, quad
+
+
+@njit(**_JIT)
+def hold_backup_input(
+    x: np.ndarray,
+    pk: tuple,
+    gain: float,
+    kp: float,
+    hold_q: np.ndarray,
+    u_prev: np.ndarray,
+    du_max: float,
+    u_max: float,
+):
+    """The station-keeping backup that also holds the configuration ``hold_q``.
+
+    ``B^+ (n(x) - M (K zeta + K_p e))`` clipped into the box around ``u_prev``, with e
+    the :func:`hold_error` of x: while unclipped the model's closed loop is
+    ``zeta_dot = -K zeta - K_p e`` per degree of freedom (critically damped for
+    ``K_p = K^2 / 4``), so a constant force the model misses, ``a`` per DOF in
+    acceleration, leaves the plant at ``a / K_p`` from ``hold_q`` instead of
+    creeping at ``a / K``. Returns ``(u, unclipped, energy, quad)`` (quad = e^T M e);
+    the rollout's own arithmetic (bit for bit its backup at the same state).
+    """
+    ws, cws = _backup_terms(x, pk)
+    nd = ws[dyn.WS_M].shape[0]
+    u = np.empty(u_prev.shape[0])
+    e, me = np.empty(nd), np.empty(nd)
+    unclipped, energy, quad = _hold_backup_ws(
+        x, pk, ws, cws, gain, kp, hold_q, e, me, u_prev, du_max, u_max, u
+    )
+    return u, unclipped, energy, quad
+
+
+@njit(**_JIT)
+def hold_rollout(
+    x0: np.ndarray,
+    u0: np.ndarray,
+    plant: tuple,
+    safe_set: tuple,
+    margins: np.ndarray,
+    terminal: np.ndarray,
+    backup: tuple,
+    hold_q: np.ndarray,
+    fresh: bool,
+    plan: np.ndarray,
+    period_min: np.ndarray,
+    states: np.ndarray,
+):
+    """:func:`station_rollout` with the configuration-holding backup.
+
+    ``backup`` is ``(K, tail_factor, max_steps, K_p)``. The backup holds ``hold_q``,
+    or with ``fresh`` the model's configuration at the end of the first period (where
+    the backup begins). The tail: while unclipped the model's
+    ``V = 0.5 zeta^T M zeta + 0.5 K_p e^T M e`` does not grow (to first order in the
+    change of M), so ``||e(t)||_M <= sqrt(2 V / K_p)`` and a barrier moves at most
+    ``q_i (sqrt(2 V / K_p) + ||e||_M)`` after the rollout (``tail_factor`` on top;
+    ``q_i`` as in :func:`~aiauv_gym.wrappers.certificate.rollout`).
+
+    Returns ``(code, min_margin, steps)``: code 0 certified, 1 barrier, 2 horizon,
+    3 diverged.
+    """
+    dt, n_sub, method, pk, u_max, du_max = plant
+    gain, tail_factor, max_steps, kp = backup
+    ee_offset = safe_set[0]
+    nb = margins.shape[1]
+    k = safe_set[1].shape[0]
+    n = pk[packed.AXES].shape[0]
+    nd = 6 + n
+    h = dt / n_sub
+    ws = dyn.make_workspace(pk)
+    cws = _cert_workspace(pk)
+    vals = np.empty(nb)
+    gaps = np.empty(nb)
+    e, me = np.empty(nd), np.empty(nd)
+    hq = hold_q.copy()
+    x = x0.copy()
+    xn = np.empty(x.shape[0])
+    u = u0.copy()
+    u_next = np.empty(u.shape[0])
+    dyn.assemble_ws(x, pk, ws)
+    dyn.factor_ws(ws)
+    lowest = np.inf
+    for step in range(max_steps):
+        plan[step, :] = u
+        period = np.inf
+        for _ in range(n_sub):
+            integ.substep_ws(x, u, h, method, pk, ws, xn, True)
+            x, xn = xn, x
+            for i in range(x.shape[0]):
+                if not math.isfinite(x[i]):
+                    period_min[step] = period
+                    return 3, lowest, step + 1
+            dyn.assemble_ws(x, pk, ws)  # for the barriers, the backup and the next k1
+            dyn.factor_ws(ws)
+            dyn.jacobians_ws(pk, ws)
+            _barriers_ws(x, pk, ws, cws, safe_set, vals)
+            for i in range(nb):
+                gap = vals[i] - margins[step, i]
+                if gap < period:
+                    period = gap
+            if period < lowest:
+                lowest = period
+            if lowest < 0.0:
+                period_min[step] = period
+                return 1, lowest, step + 1
+        period_min[step] = period
+        states[step, :] = x
+        if step == 0 and fresh:
+            for i in range(7 + n):
+                hq[i] = x[i]
+        unclipped, energy, quad = _hold_backup_ws(
+            x, pk, ws, cws, gain, kp, hq, e, me, u, du_max, u_max, u_next
+        )
+        if unclipped:
+            quad = max(quad, 0.0)
+            reach = math.sqrt(2.0 * max(energy, 0.0) / kp + quad) + math.sqrt(quad)
+            for i in range(nb):
+                gaps[i] = vals[i] - terminal[step, i]
+            if _tail_holds_ws(x, pk, ws, cws, ee_offset, gaps, k, tail_factor * reach):
+                return 0, lowest, step + 1
+        u, u_next = u_next, u
+    return 2, lowest, max_steps
 
 
 @njit(**_JIT)
@@ -326,6 +535,7 @@ def _tube_rows(
     prof: np.ndarray,
     e_q0: np.ndarray,
     e_z0: np.ndarray,
+    e1: np.ndarray,
     settings: tuple,
     base: np.ndarray,
     rows: np.ndarray,
@@ -333,11 +543,13 @@ def _tube_rows(
 ) -> None:
     """:meth:`RobustCertifier.tube` plus the base margins, into ``rows`` and ``terminal``.
 
-    ``settings`` is ``(mu, dt, gain, k)`` (``mu = mismatch / (1 - mismatch)``);
-    ``rows`` (max_steps, nb) gets the period ends, ``terminal`` the rows ``hold_time``
-    later.
+    ``settings`` is ``(mu, dt, gain, k, kp)`` (``mu = mismatch / (1 - mismatch)``,
+    ``kp`` the backup's hold stiffness, 0 without a hold); ``e1`` the bound on the
+    model's hold error where the backup begins (zero for a fresh hold point);
+    ``rows`` (max_steps, nb) gets the period ends, ``terminal`` the rows
+    ``hold_time`` later.
     """
-    mu, dt, gain, k = settings
+    mu, dt, gain, k, kp = settings
     nd = zeta.shape[0]
     nb = w.shape[0]
     steps = prof.shape[1]
@@ -358,12 +570,16 @@ def _tube_rows(
     other = np.empty(nd)
     for s in range(steps):
         for d in range(nd):
-            other[d] = (
-                prof[0, s] * e_q0[d]
-                + prof[1, s] * e_z0[d]
-                + prof[2, s] * (mu * thrust[d])
-                + prof[4, s] * (2.0 * mu * gain * zeta1[d])
-            )
+            other[d] = prof[0, s] * e_q0[d] + prof[1, s] * e_z0[d] + prof[2, s] * (mu * thrust[d])
+            if kp > 0.0:  # the hold: the model's own acceleration from (e1, zeta1) and
+                # the mismatch on the holding force, a persistent force
+                other[d] += (
+                    prof[4, s] * (2.0 * mu * zeta1[d])
+                    + prof[6, s] * (2.0 * mu * e1[d])
+                    + prof[3, s] * (mu * abs(hold_signed[d]))
+                )
+            else:
+                other[d] += prof[4, s] * (2.0 * mu * gain * zeta1[d])
         for i in range(nb):
             acc = 0.0
             for d in range(nd):
@@ -427,6 +643,129 @@ def error_tube(
         return out
     out[1:] = eq1 + int_free + int_const + int_decay + np.maximum(int_rate, 0.0)
     return np.maximum.accumulate(out, axis=0)
+
+
+HOLD_TUBE_SAMPLES = 20
+"""Samples per control period on which :func:`hold_tube_profiles` takes its running maxima."""
+
+
+def hold_decay_shapes(dt: float, steps: int, gain: float) -> np.ndarray:
+    """Per period, the model's own acceleration under the sampled hold backup, per unit.
+
+    The backup is computed at each sample and held for the period: per DOF the model's
+    ``(e, zeta)`` at period starts obey ``e' = e + dt zeta + dt^2/2 c``,
+    ``zeta' = zeta + dt c`` with ``c = -K_p e - K zeta`` (to first order). Row 0: ``|c|``
+    in period s (s = 1 the first period of the backup) from ``(e_1, zeta_1) = (0, 1)``;
+    row 1: from ``(1, 0)``. Shape (2, steps); column 0 (the candidate's period) is 0.
+    """
+    k, kp = float(gain), 0.25 * float(gain) ** 2
+    out = np.zeros((2, steps))
+    for row, state in enumerate(((0.0, 1.0), (1.0, 0.0))):
+        e, z = state
+        for s in range(1, steps):
+            c = -kp * e - k * z
+            out[row, s] = abs(c)
+            e, z = e + dt * z + 0.5 * dt * dt * c, z + dt * c
+    return out
+
+
+def hold_tube_profiles(
+    dt: float, steps: int, gain: float, samples: int = HOLD_TUBE_SAMPLES
+) -> np.ndarray:
+    r"""The error tube's unit responses under the sampled configuration-holding backup.
+
+    The tube of :func:`error_tube` for the backup of :func:`hold_backup_input`, which
+    (like the rollout) is computed at each control sample and held for the period. Per
+    degree of freedom the plant's error from the model obeys, to first order,
+    ``eps_ddot = a(t)`` in the first period (the candidate held, no feedback) and
+    ``eps_ddot = c_k + a(t)``, ``c_k = -K_p eps(t_k) - K eps_dot(t_k)`` in period
+    k >= 1 (``K_p = K^2/4``), with ``|a(t)| <= a_c + a_z S_z(t) + a_e S_e(t) + a_r (dt
+    + s)`` after the first period (``S_z``, ``S_e``: :func:`hold_decay_shapes`, the
+    model's own acceleration, on which the mismatch acts; s the time since the first
+    period). The sampled loop is not positive (its impulse response changes sign for
+    large ``K dt``), so each bound is ``sum |g(t, tau)| b(tau)`` over the loop's impulse
+    responses g, computed on ``samples`` points per period (the forcing bound taken at
+    its largest over each point's interval), and replaced by its running maximum: row
+    s bounds the response anywhere up to the end of period s (on that grid).
+
+    Returns:
+        Rows e_q0, e_z0, a_first, a_const, a_z, a_rate, a_e; shape (7, steps).
+    """
+    k, kp = float(gain), 0.25 * float(gain) ** 2
+    n_fine, h = steps * samples, dt / samples
+
+    def run(eps: float, vel: float, forcing: np.ndarray | None, start: int) -> np.ndarray:
+        out = np.zeros(n_fine)
+        c = 0.0
+        for i in range(start, n_fine):
+            if i % samples == 0:
+                c = -kp * eps - k * vel
+            acc = c + (0.0 if forcing is None else forcing[i])
+            eps, vel = eps + h * vel + 0.5 * h * h * acc, vel + h * acc
+            out[i] = eps
+        return out
+
+    # from the end of the first period: the free responses and the impulse responses
+    # of one point at each offset inside a period (the loop is periodic in dt)
+    free_e = np.abs(run(1.0, 0.0, None, samples))
+    free_v = np.abs(run(0.0, 1.0, None, samples))
+    unit = np.zeros(n_fine)
+    impulse = np.empty((samples, n_fine))
+    for o in range(samples):
+        unit[:] = 0.0
+        unit[samples + o] = 1.0
+        impulse[o] = np.abs(run(0.0, 0.0, unit, samples + o))
+    gmat = np.zeros((n_fine, n_fine))  # |g(t_i, tau_j)| for the closed-loop points j
+    for j in range(samples, n_fine):
+        o, shift = (j - samples) % samples, ((j - samples) // samples) * samples
+        gmat[j:, j] = impulse[o, j - shift : n_fine - shift]
+    fine = np.arange(n_fine)
+    s_end = (fine - samples + 1) * h  # time since the first period at each point's end
+    shapes = hold_decay_shapes(dt, steps, gain)
+    period = fine // samples
+    closed = fine >= samples
+    bounds = {
+        3: closed * 1.0,
+        4: shapes[0, period] * closed,
+        5: (dt + s_end) * closed,
+        6: shapes[1, period] * closed,
+    }
+    t = (fine + 1) * h
+    first = ~closed
+    resp = np.empty((7, n_fine))
+    resp[0] = np.where(first, 1.0, free_e)
+    resp[1] = np.where(first, t, dt * free_e + free_v)
+    resp[2] = np.where(first, 0.5 * t * t, 0.5 * dt * dt * free_e + dt * free_v)
+    for row, b in bounds.items():
+        resp[row] = gmat @ b
+    resp = np.maximum.accumulate(resp, axis=1)
+    return resp[:, samples - 1 :: samples].copy()
+
+
+def hold_error_tube(
+    dt: float,
+    steps: int,
+    gain: float,
+    e_q0: np.ndarray,
+    e_z0: np.ndarray,
+    a_first: np.ndarray,
+    a_const: np.ndarray,
+    a_zeta: np.ndarray,
+    a_rate: np.ndarray,
+    a_hold: np.ndarray,
+) -> np.ndarray:
+    """:func:`error_tube` for the configuration-holding backup (bounds, all >= 0).
+
+    The combination of :func:`hold_tube_profiles` (inputs in its row order: ``a_zeta``
+    and ``a_hold`` scale :func:`hold_decay_shapes`' rows): a bound on the plant's
+    configuration error around the rollout up to the end of each period.
+
+    Returns:
+        Shape (steps, 6+n); nondecreasing in time.
+    """
+    prof = hold_tube_profiles(dt, steps, gain)
+    inputs = np.stack([e_q0, e_z0, a_first, a_const, a_zeta, a_rate, a_hold])
+    return prof.T @ inputs
 
 
 def barrier_lipschitz(plant: PlantSpec, safe_set: SafeSet, theta: np.ndarray, factor: float):
@@ -538,6 +877,9 @@ class RobustCertifier(_CertifierBase):
         self.brake_rate = float(brake_rate)
         self.tail_factor = float(tail_factor)
         self.max_steps = int(max_steps)
+        self.hold = bool(spec.hold_configuration)
+        self.hold_gain = 0.25 * self.brake_rate**2 if self.hold else 0.0
+        """K_p [1/s^2] of the configuration hold (critically damped at ``brake_rate``)."""
         self._margin_by_kind = {} if margins is None else dict(margins)
         kwargs = dict(DEFAULT_OBSERVER)
         kwargs.update({} if spec.observer is None else dict(spec.observer))
@@ -555,6 +897,8 @@ class RobustCertifier(_CertifierBase):
         """New episode: the estimator starts over (current 0, bound the spec's speed)."""
         self.observer.reset()
         self._set_current(np.zeros(3), self.spec.current_speed)
+        self._hold_q: np.ndarray | None = None  # the configuration the applied backup holds
+        self._brake: tuple | None = None  # (x, u, hold_q) of the last brake computed
         self._viable = True
         self._noise = self._noise_bound()
 
@@ -596,6 +940,11 @@ class RobustCertifier(_CertifierBase):
         (:meth:`DisturbanceObserver.update`).
         """
         est = self.observer.update(x, u, x_next, predicted)
+        if self.hold:  # the backup applied keeps its hold point; any other input drops it
+            last = self._brake
+            keep = last is not None and _same_bits(last[0], x) and _same_bits(last[1], u)
+            self._hold_q = last[2] if keep else None
+            self._brake = None
         speed = float(np.linalg.norm(est.current))
         if speed > self.spec.current_speed:  # outside the class: keep the estimate, say so
             bound = est.current_bound
@@ -613,6 +962,58 @@ class RobustCertifier(_CertifierBase):
             _, ok = hold_input(self.plant, x)
         self._viable = ok
         return ok
+
+    # --------------------------------------------------------- the hold
+    def brake(self, x: np.ndarray, u_prev: np.ndarray) -> np.ndarray:
+        """The backup input at x after ``u_prev`` (inside the box).
+
+        With :attr:`hold` the configuration-holding backup (:func:`hold_backup_input`)
+        toward the hold point of the backup applied so far, or, where the last applied
+        input was not the backup, toward x's own configuration; :meth:`certify` of
+        this input rolls out with the same hold point, and once it is applied
+        (:meth:`observe`) the hold point stays until another input is.
+        """
+        if not self.hold:
+            return super().brake(x, u_prev)
+        x = np.asarray(x, dtype=np.float64)
+        n = self.nominal.n_joints
+        hold_q = x[: 7 + n].copy() if self._hold_q is None else self._hold_q
+        u, *_ = hold_backup_input(
+            x,
+            self._pk,
+            self.brake_rate,
+            self.hold_gain,
+            hold_q,
+            np.asarray(u_prev, dtype=np.float64),
+            self._du_max,
+            self._u_max,
+        )
+        self._brake = (x.copy(), u.copy(), hold_q)
+        return u
+
+    @property
+    def hold_point(self) -> np.ndarray | None:
+        """The configuration the applied backup holds (shape (7+n,)), or ``None``."""
+        return None if self._hold_q is None else self._hold_q.copy()
+
+    def _hold_for(self, x: np.ndarray, u: np.ndarray) -> np.ndarray | None:
+        """The hold point of u's rollout: the brake's, if u is the brake at x, else fresh."""
+        last = self._brake
+        if last is not None and _same_bits(last[0], x) and _same_bits(last[1], u):
+            return last[2]
+        return None
+
+    def _hold_start(self, x: np.ndarray, u0: np.ndarray, hold_q, terms) -> np.ndarray:
+        """Per DOF, a bound on the model's hold error where the backup begins (after u0)."""
+        n = self.nominal.n_joints
+        nd = 6 + n
+        if hold_q is None:
+            return np.zeros(nd)
+        e = np.empty(nd)
+        hold_error(x, hold_q, e)
+        dt = self.nominal.dt
+        thrust = np.abs(terms["minv_b"] @ u0 - terms["hold_signed"])
+        return np.abs(e) + np.abs(x[7 + n :]) * dt + 0.5 * thrust * dt * dt
 
     def info(self) -> dict[str, Any]:
         """What ``info["safety"]`` gains with ``robust=True``."""
@@ -724,10 +1125,13 @@ class RobustCertifier(_CertifierBase):
         of any inputs is their combination (the inputs are bounds, >= 0, and every
         response is nondecreasing).
         """
-        key = (self.nominal.dt, self._tube_steps(), self.brake_rate)
+        key = (self.nominal.dt, self._tube_steps(), self.brake_rate, self.hold)
         if getattr(self, "_profile_key", None) != key:
-            eye = np.eye(6)
-            self._profile = error_tube(*key, *eye, signed=True).T.copy()
+            if self.hold:
+                self._profile = hold_tube_profiles(*key[:3])
+            else:
+                eye = np.eye(6)
+                self._profile = error_tube(*key[:3], *eye, signed=True).T.copy()
             self._profile_key = key
         return self._profile
 
@@ -754,7 +1158,13 @@ class RobustCertifier(_CertifierBase):
                 out[j, i] = (z[7 + n :] - ref) / dt
         return out
 
-    def tube(self, x: np.ndarray, u0: np.ndarray, terms: dict | None = None) -> np.ndarray:
+    def tube(
+        self,
+        x: np.ndarray,
+        u0: np.ndarray,
+        terms: dict | None = None,
+        hold_q: np.ndarray | None = None,
+    ) -> np.ndarray:
         """Per-period margins a rollout from x with first input u0 adds to the base.
 
         Rows ``0 .. max_steps - 1`` are the period ends, then as many rows again
@@ -764,7 +1174,11 @@ class RobustCertifier(_CertifierBase):
         mismatch ``mu`` (``mu / (1 - mu)`` times the inertial, damping and thrust
         terms: in the first period ``|M^-1 B u0| + |M^-1 n(x, 0)|``, after it
         ``|M^-1 n(x, 0)|`` (holding) plus ``K |zeta_1|`` decaying at rate K) and the
-        sensor-noise bound as the initial error.
+        sensor-noise bound as the initial error. With :attr:`hold`, the backup's own
+        acceleration bound includes its hold term (``K_p |e_1|``, ``e_1`` the hold
+        error where it begins: zero for a fresh hold point, else from ``hold_q``) and
+        the mismatch on the holding force, ``mu |M^-1 n(x, 0)|``, acts as a persistent
+        force (bounded under the hold, :func:`hold_tube_profiles`).
         """
         terms = self._state_terms(x) if terms is None else terms
         n = self.nominal.n_joints
@@ -777,12 +1191,16 @@ class RobustCertifier(_CertifierBase):
         e_q0, e_z0 = self._noise
         steps = self._tube_steps()
         prof = self._profiles()
-        other = (
-            np.outer(prof[0], e_q0)
-            + np.outer(prof[1], e_z0)
-            + np.outer(prof[2], mu * thrust)
-            + np.outer(prof[4], 2.0 * mu * self.brake_rate * zeta1)
-        )
+        other = np.outer(prof[0], e_q0) + np.outer(prof[1], e_z0) + np.outer(prof[2], mu * thrust)
+        if self.hold:
+            e1 = self._hold_start(x, u0, hold_q, terms)
+            other += (
+                np.outer(prof[4], 2.0 * mu * zeta1)
+                + np.outer(prof[6], 2.0 * mu * e1)
+                + np.outer(prof[3], mu * np.abs(terms["hold_signed"]))
+            )
+        else:
+            other += np.outer(prof[4], 2.0 * mu * self.brake_rate * zeta1)
         rows = terms["current_rows"] + other @ terms["lipschitz"].T
         k = self._set_args[1].shape[0]
         if k:  # obstacles: the noise's part by blocks (:meth:`_state_terms`)
@@ -804,9 +1222,10 @@ class RobustCertifier(_CertifierBase):
         base = self._margins if margins is None else np.asarray(margins, dtype=np.float64)
         terms = self._terms_at(x)
         steps = self.max_steps
+        hold_q = self._hold_for(x, u) if self.hold else None
         if not self.compiled:
-            rows = base[None, :] + self.tube(x, u, terms)
-            return self.certify_rows(x, u, rows[:steps], rows[steps:])
+            rows = base[None, :] + self.tube(x, u, terms, hold_q)
+            return self.certify_rows(x, u, rows[:steps], rows[steps:], hold_q)
         nb = base.shape[0]
         if getattr(self, "_rows", np.empty((0, 0))).shape != (steps, nb):
             self._rows, self._terminal = np.empty((steps, nb)), np.empty((steps, nb))
@@ -823,17 +1242,19 @@ class RobustCertifier(_CertifierBase):
             self._profiles(),
             e_q0,
             e_z0,
+            self._hold_start(x, u, hold_q, terms),
             self._tube_settings(),
             np.ascontiguousarray(base, dtype=np.float64),
             self._rows,
             self._terminal,
         )
-        return self.certify_rows(x, u, self._rows, self._terminal)
+        return self.certify_rows(x, u, self._rows, self._terminal, hold_q)
 
     def _tube_settings(self) -> tuple:
         mu = self.spec.mismatch / (1.0 - self.spec.mismatch)
         k = self._set_args[1].shape[0]
-        return (float(mu), float(self.nominal.dt), float(self.brake_rate), int(k))
+        dt, gain, kp = float(self.nominal.dt), float(self.brake_rate), float(self.hold_gain)
+        return (float(mu), dt, gain, int(k), kp)
 
     def _terms_at(self, x: np.ndarray) -> dict[str, Any]:
         """:meth:`_state_terms` at x, cached by the state, the estimate and the safe set."""
@@ -844,11 +1265,38 @@ class RobustCertifier(_CertifierBase):
         return self._terms
 
     def certify_rows(
-        self, x: np.ndarray, u: np.ndarray, rows: np.ndarray, terminal: np.ndarray | None = None
+        self,
+        x: np.ndarray,
+        u: np.ndarray,
+        rows: np.ndarray,
+        terminal: np.ndarray | None = None,
+        hold_q: np.ndarray | None = None,
     ) -> Certificate:
-        """Certify ``u`` at x against explicit per-period margins (and terminal margins)."""
+        """Certify ``u`` at x against explicit per-period margins (and terminal margins).
+
+        With :attr:`hold` the backup holds ``hold_q``, or (``None``) the model's
+        configuration after the first period.
+        """
         rows = np.ascontiguousarray(rows, dtype=np.float64)
         terminal = rows if terminal is None else np.ascontiguousarray(terminal, dtype=np.float64)
+        if self.hold:
+            n = self.nominal.n_joints
+            fresh = hold_q is None
+            code, lowest, steps = hold_rollout(
+                np.asarray(x, dtype=np.float64),
+                np.array(u, dtype=np.float64),
+                self._plant_args,
+                self._set_args,
+                rows,
+                terminal,
+                (self.brake_rate, self.tail_factor, self.max_steps, self.hold_gain),
+                np.zeros(7 + n) if fresh else np.asarray(hold_q, dtype=np.float64),
+                fresh,
+                self._plan,
+                self._period_min,
+                self._states,
+            )
+            return self._result(code, lowest, steps)
         code, lowest, steps = station_rollout(
             np.asarray(x, dtype=np.float64),
             np.array(u, dtype=np.float64),
@@ -885,7 +1333,13 @@ __all__ = [
     "RobustSpec",
     "barrier_lipschitz",
     "error_tube",
+    "hold_backup_input",
+    "hold_decay_shapes",
+    "hold_error",
+    "hold_error_tube",
     "hold_input",
+    "hold_rollout",
+    "hold_tube_profiles",
     "station_input",
     "station_rollout",
 ]
