@@ -236,9 +236,9 @@ def test_estimator_takes_the_certificates_prediction_bit_for_bit():
         robust, given = env._robust, []
         inner = robust.observe
 
-        def observe(x, u, x_next, predicted=None, inner=inner, share=share, given=given):
+        def observe(x, u, x_next, predicted=None, cert=True, inner=inner, share=share, given=given):
             given.append(predicted is not None)
-            inner(x, u, x_next, predicted if share else None)
+            inner(x, u, x_next, predicted if share else None, cert)
 
         robust.observe = observe
         env.reset(seed=3)
@@ -392,3 +392,36 @@ def test_hold_backup_settles_where_the_velocity_only_backup_creeps():
     assert drift[False][-1] > 5 * drift[True][-1]
     assert drift[True][-1] <= 1.02 * drift[True][-20]  # settled: not growing
     assert drift[False][-1] > 1.15 * drift[False][-20]  # still creeping (linearly: 10/8)
+
+
+def test_hold_point_stays_while_the_backup_is_applied():
+    """Kept while the backup is applied certified (or unclipped); dropped otherwise."""
+    filt = SafetyFilter(mk(current=tuple(DIAGONAL)), robust=True)
+    filt.reset(seed=0)
+    robust, base = filt._robust, filt.unwrapped
+    x0, u_prev = base.feedback_state.copy(), base.last_input.copy()
+    x0[15:] = np.random.default_rng(0).normal(0, 0.05, 14)  # moving: the hold pulls back
+    u = robust.brake(x0, u_prev)
+    x1 = predict(x0, u, robust._plant_args)
+    robust.observe(x0, u, x1, certified=True)
+    np.testing.assert_array_equal(robust.hold_point, x0[:15])
+    u1 = robust.brake(x1, u)  # toward x0's configuration, not x1's
+    u_fresh, *_ = station_input(x1, robust._pk, robust.brake_rate, u, robust._du_max, 50.0)
+    assert not np.allclose(u1, u_fresh)
+    x2 = predict(x1, u1, robust._plant_args)
+    robust.observe(x1, u1, x2, certified=True)
+    np.testing.assert_array_equal(robust.hold_point, x0[:15])
+    robust.brake(x2, u1)
+    robust.observe(
+        x2, np.zeros(15), predict(x2, np.zeros(15), robust._plant_args)
+    )  # not the backup
+    assert robust.hold_point is None
+    # a clipped backup applied uncertified drops the hold point
+    robust.brake(x0, u_prev)
+    robust._brake = (*robust._brake[:3], False)  # as if the box had clipped it
+    robust.observe(x0, robust._brake[1], x1, certified=False)
+    assert robust.hold_point is None
+    # RobustSpec(hold_configuration=False): the velocity-only backup, no hold point
+    flat = SafetyFilter(mk(current=tuple(DIAGONAL)), robust=RobustSpec(hold_configuration=False))
+    flat.reset(seed=0)
+    assert flat._robust.hold_gain == 0.0 and flat._robust.hold_point is None

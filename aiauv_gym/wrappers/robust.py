@@ -931,18 +931,33 @@ class RobustCertifier(_CertifierBase):
         u: np.ndarray,
         x_next: np.ndarray,
         predicted: np.ndarray | None = None,
+        certified: bool = True,
     ) -> None:
         """One control period of (feedback state, applied input, next feedback state).
 
         ``predicted``: this certifier's model state one period after x with u (the
         applied certificate's first period, ``Certificate.next_state``), if there is
         one: the estimator's own prediction at the same estimate, bit for bit
-        (:meth:`DisturbanceObserver.update`).
+        (:meth:`DisturbanceObserver.update`). ``certified``: whether u was applied
+        with a certificate. The hold point stays while the backup is applied
+        *certified* (its rollout, with that hold point, showed the model coming to
+        rest inside the tube), or uncertified but inside the input box (the PD's
+        linear regime, where a persistent force leaves a bounded offset); any other
+        input, or a clipped backup applied uncertified, drops it, and the next backup
+        starts from a fresh hold point (zero hold error: the velocity-only station
+        keeping at that step). Clipped by the input rate bound far from its hold
+        point the PD can overshoot into a barrier (measured: docs/safety.md, "The
+        configuration hold").
         """
         est = self.observer.update(x, u, x_next, predicted)
-        if self.hold:  # the backup applied keeps its hold point; any other input drops it
+        if self.hold:
             last = self._brake
-            keep = last is not None and _same_bits(last[0], x) and _same_bits(last[1], u)
+            keep = (
+                last is not None
+                and _same_bits(last[0], x)
+                and _same_bits(last[1], u)
+                and (certified or last[3])
+            )
             self._hold_q = last[2] if keep else None
             self._brake = None
         speed = float(np.linalg.norm(est.current))
@@ -978,7 +993,7 @@ class RobustCertifier(_CertifierBase):
         x = np.asarray(x, dtype=np.float64)
         n = self.nominal.n_joints
         hold_q = x[: 7 + n].copy() if self._hold_q is None else self._hold_q
-        u, *_ = hold_backup_input(
+        u, unclipped, *_ = hold_backup_input(
             x,
             self._pk,
             self.brake_rate,
@@ -988,7 +1003,7 @@ class RobustCertifier(_CertifierBase):
             self._du_max,
             self._u_max,
         )
-        self._brake = (x.copy(), u.copy(), hold_q)
+        self._brake = (x.copy(), u.copy(), hold_q, bool(unclipped))
         return u
 
     @property

@@ -317,7 +317,7 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
             "min_barrier": info["min_barrier"],
         }
         if self._robust is not None:
-            safety.update(self._robust_observe(x_before, u_safe))
+            safety.update(self._robust_observe(x_before, u_safe, decision["certified"]))
         if self.record_timing:
             safety["filter_time_s"] = self.last_filter_time_s
         if self.correction_penalty > 0:
@@ -416,7 +416,9 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
             f"(last rollout: {start.reason}, lowest h - margin {start.min_barrier:+.4f})"
         )
 
-    def _robust_observe(self, x_before: np.ndarray, u: np.ndarray) -> dict[str, Any]:
+    def _robust_observe(
+        self, x_before: np.ndarray, u: np.ndarray, certified: bool = True
+    ) -> dict[str, Any]:
         """Feed the estimator one period; check viability at the new state; report."""
         base = self.env.unwrapped
         robust = self._robust
@@ -431,7 +433,7 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
         ):
             predicted = pred[2]
         t0 = time.perf_counter()
-        robust.observe(x_before, u, base.feedback_state, predicted)
+        robust.observe(x_before, u, base.feedback_state, predicted, certified)
         self.last_estimator_time_s = time.perf_counter() - t0
         viable = robust.viability(base.feedback_state)
         self._n_nonviable += int(not viable)
