@@ -95,6 +95,9 @@ class ReferencePolicy:
             :class:`~aiauv_gym.control.controller.CLFECBFController`): for a vehicle
             held against a current, where the sampled rows let joints settle past
             their limits (docs/ocean.md). Not for ``"decoupled"``.
+        row_uncertainty: With ``barrier_rows="rate_aware"``, the relative error of
+            the model's accelerations those rows hold against (the controller's
+            ``row_uncertainty``): for model mismatch. ``None`` (default): none.
     """
 
     def __init__(
@@ -107,6 +110,7 @@ class ReferencePolicy:
         gains: ThesisGains | None = None,
         base_attitude: bool = False,
         barrier_rows: str = "ecbf",
+        row_uncertainty: float | None = None,
     ):
         if kind not in KINDS:
             raise ConfigurationError(f"kind must be one of {KINDS}, got {kind!r}")
@@ -122,6 +126,9 @@ class ReferencePolicy:
         if kind == "decoupled" and barrier_rows != "ecbf":
             raise ConfigurationError("barrier_rows is for the QP controllers, not 'decoupled'")
         self.barrier_rows = barrier_rows
+        if row_uncertainty is not None and barrier_rows != "rate_aware":
+            raise ConfigurationError('row_uncertainty needs barrier_rows="rate_aware"')
+        self.row_uncertainty = row_uncertainty
         base = _unwrapped(env)
         self.env = env
         self.kind = kind
@@ -183,6 +190,8 @@ class ReferencePolicy:
         rows = {"barrier_rows": self.barrier_rows}
         if self.barrier_rows != "ecbf":
             rows["control_period"] = self.dt
+        if self.row_uncertainty is not None:
+            rows["row_uncertainty"] = self.row_uncertainty
         if not self.base_attitude:
             build = hierarchical_controller if self.kind == "hierarchical" else n_task_controller
             return tasks, build(self.model, tasks, du_max=self.du_max, **rows), None

@@ -3,7 +3,9 @@
 Random inputs (the filter's worst case), Reach, still water and a 0.3 m/s current;
 today's filter (``robust=False``), the robust filter and the robust filter on its
 NumPy reference path (``compiled = False`` for the estimator and the tube: the code
-before the kernels) timed in the same interleaved blocks, the median block reported.
+before the kernels) and the velocity-only backup of earlier versions
+(``RobustSpec(hold_configuration=False)``) timed in the same interleaved blocks, the
+median block reported.
 Inside the robust filter, the time of the disturbance observer
 (:meth:`DisturbanceObserver.update`) and of the tube's state terms (the
 current-sensitivity predictions, computed at the viability check) are summed apart.
@@ -26,7 +28,7 @@ from aiauv_gym.cli_types import DefaultsHelpFormatter, positive_int
 from aiauv_gym.control.disturbance import DisturbanceObserver
 from aiauv_gym.model import AIAUV
 from aiauv_gym.registration import register_envs
-from aiauv_gym.wrappers import SafetyFilter
+from aiauv_gym.wrappers import RobustSpec, SafetyFilter
 from aiauv_gym.wrappers.robust import DEFAULT_OBSERVER
 
 register_envs()
@@ -80,10 +82,13 @@ def main() -> None:
     args = p.parse_args()
     configs = {}
     for water, kw in (("still water", {}), ("current 0.3 m/s", {"current": (0.3, 0.0, 0.0)})):
-        for name in ("robust=False", "robust=True", "robust=True, NumPy reference"):
-            env = SafetyFilter(
-                gym.make(ENV, action_mode="inputs", **kw), robust=name != "robust=False"
-            )
+        for name, robust in (
+            ("robust=False", False),
+            ("robust=True", True),
+            ("robust=True, NumPy reference", True),
+            ("robust=True, velocity-only backup", RobustSpec(hold_configuration=False)),
+        ):
+            env = SafetyFilter(gym.make(ENV, action_mode="inputs", **kw), robust=robust)
             configs[(water, name)] = Runner(env, compiled="NumPy" not in name)
     for r in configs.values():
         r.block(20)  # warm-up
@@ -106,9 +111,11 @@ def main() -> None:
         base = np.median(configs[(water, "robust=False")].rates)
         fast = np.median(configs[(water, "robust=True")].rates)
         ref = np.median(configs[(water, "robust=True, NumPy reference")].rates)
+        flat = np.median(configs[(water, "robust=True, velocity-only backup")].rates)
         print(
             f"\n{water}: robust=True / robust=False {fast / base:.2f}, "
-            f"robust=True / NumPy reference {fast / ref:.2f}"
+            f"robust=True / NumPy reference {fast / ref:.2f}, "
+            f"robust=True / velocity-only backup {fast / flat:.2f}"
         )
     estimator_alone(args.blocks)
 

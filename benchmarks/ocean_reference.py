@@ -91,7 +91,8 @@ MODES = (
 """The controller's ocean model, ``+attitude`` with ``base_attitude=True``, ``+gains``
 with the observer options :data:`baselines.policies.MISMATCH_OBSERVER` (thrust gains,
 fast residual), ``+inertia`` with those and an inertia factor, ``+rateaware`` with
-the rate-aware barrier rows (``barrier_rows="rate_aware"``); a mode may also end in
+the rate-aware barrier rows (``barrier_rows="rate_aware"``), ``+robust<mu>`` with those
+rows robust to a relative acceleration error mu (``row_uncertainty=mu``); a mode may also end in
 ``+tightening<value>`` (the barriers' tightening, e.g. ``+tightening0.02``)."""
 EXTRAS = ("attitude", "gains", "inertia", "rateaware")
 
@@ -105,14 +106,19 @@ def mode_type(text: str) -> str:
             f"mode must start with none, observer or oracle, got {text!r}"
         )
     for extra in extras:
-        if extra.startswith("tightening"):
-            try:
-                value = float(extra[len("tightening") :])
-            except ValueError:
-                value = -1.0
-            if not (math.isfinite(value) and value >= 0):
-                raise argparse.ArgumentTypeError(f"bad tightening in mode {text!r}")
-        elif extra not in EXTRAS or (
+        for prefix in ("tightening", "robust"):
+            if extra.startswith(prefix):
+                try:
+                    value = float(extra[len(prefix) :])
+                except ValueError:
+                    value = -1.0
+                if not (math.isfinite(value) and value >= 0):
+                    raise argparse.ArgumentTypeError(f"bad {prefix} in mode {text!r}")
+                if prefix == "robust" and "rateaware" not in extras:
+                    raise argparse.ArgumentTypeError(f"+robust needs +rateaware: {text!r}")
+        if extra.startswith(("tightening", "robust")):
+            continue
+        if extra not in EXTRAS or (
             extra not in ("attitude", "rateaware") and disturbance != "observer"
         ):
             raise argparse.ArgumentTypeError(f"unknown extra {extra!r} in mode {text!r}")
@@ -146,10 +152,12 @@ def episode(args: tuple[str, str, int]) -> dict:
     condition, mode, i = args
     env = gym.make(ENV, **env_kwargs(CONDITIONS[condition], i))
     disturbance, *extras = mode.split("+")
-    gains = None
+    gains = row_uncertainty = None
     for extra in extras:
         if extra.startswith("tightening"):
             gains = ThesisGains(tightening=float(extra[len("tightening") :]))
+        if extra.startswith("robust"):
+            row_uncertainty = float(extra[len("robust") :])
     policy = ReferencePolicy(
         env,
         "hierarchical",
@@ -158,6 +166,7 @@ def episode(args: tuple[str, str, int]) -> dict:
         gains=gains,
         observer=observer_options(extras),
         barrier_rows="rate_aware" if "rateaware" in extras else "ecbf",
+        row_uncertainty=row_uncertainty,
     )
     obs, _ = env.reset(seed=i)
     base = env.unwrapped

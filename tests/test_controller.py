@@ -626,3 +626,61 @@ def test_rate_aware_rows_need_a_control_period(eelume):
         hierarchical_controller(eelume, tasks, barrier_rows="rate_aware")
     with pytest.raises(ConfigurationError, match="barrier_rows"):
         hierarchical_controller(eelume, tasks, barrier_rows="sampled")
+
+
+def test_robust_rows_hold_for_every_acceleration_error_inside_mu(eelume):
+    """row_uncertainty=mu: at the QP's input the nominal row holds for the thrusters'
+    and torques' effects scaled by any factors in [1 - mu, 1 + mu] and the drift off by
+    mu of itself (the four vertex rows), which the nominal rows' solution does not."""
+    from aiauv_gym.control.barriers import RateAwareECBF
+    from aiauv_gym.control.context import build_context
+
+    mu, p = 0.2, eelume.n_inputs - eelume.n_joints
+    rng = np.random.default_rng(12)
+    tasks = thesis_tasks(eelume, [OBSTACLE])
+    ctrl = hierarchical_controller(
+        eelume, tasks, barrier_rows="rate_aware", control_period=0.1, row_uncertainty=mu
+    )
+    plain = hierarchical_controller(
+        eelume, thesis_tasks(eelume, [OBSTACLE]), barrier_rows="rate_aware", control_period=0.1
+    )
+    assert ctrl.qp.shapes[0].n_soft == 4 * plain.qp.shapes[0].n_soft
+    ra = RateAwareECBF(eelume, 0.1)
+    solved = nominal_violates = 0
+    for _ in range(10):
+        x = safe_random_state(eelume, rng)
+        set_random_references(tasks, eelume, x, rng)
+        u_prev = rng.uniform(-0.05, 0.05, eelume.n_inputs)
+        ctrl.u_prev, plain.u_prev = u_prev.copy(), u_prev.copy()
+        step, nominal = ctrl.compute(x), plain.compute(x)
+        if step.qp.rung or nominal.qp.rung:
+            continue
+        solved += 1
+        ctx = build_context(eelume, x)
+        jac = np.vstack([b.output(ctx).jacobian for b in tasks.barriers])
+        drift = np.concatenate([b.output(ctx).drift for b in tasks.barriers])
+        _, lf2 = ctx.input_output(jac, drift)
+        rows = ra.rows(tasks.barriers, ctx, u_prev)
+        worst_nominal = np.inf
+        for ft in rng.uniform(1 - mu, 1 + mu, 6):
+            fq, fd = rng.uniform(1 - mu, 1 + mu), rng.uniform(-mu, mu)
+            for i, row in enumerate(rows):
+                # the plant's psi - psi_req at the input: f_T a_T u_T + f_q a_q u_q + d'
+                def gap(u, row=row, i=i):
+                    return ft * row.a[:p] @ u[:p] + fq * row.a[p:] @ u[p:] - row.b - fd * lf2[i]
+
+                assert gap(step.u) >= -1e-6 * max(1.0, abs(row.b)), row.name
+                worst_nominal = min(worst_nominal, gap(nominal.u))
+        nominal_violates += worst_nominal < -1e-6
+    assert solved >= 6
+    assert nominal_violates  # the nominal rows are not robust
+
+
+def test_row_uncertainty_needs_the_rate_aware_rows(eelume):
+    tasks = thesis_tasks(eelume, [OBSTACLE])
+    with pytest.raises(ConfigurationError, match="rate_aware"):
+        hierarchical_controller(eelume, tasks, row_uncertainty=0.1)
+    with pytest.raises(ConfigurationError, match="row_uncertainty"):
+        hierarchical_controller(
+            eelume, tasks, barrier_rows="rate_aware", control_period=0.1, row_uncertainty=1.5
+        )

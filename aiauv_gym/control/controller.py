@@ -231,6 +231,12 @@ class CLFECBFController(ControllerBase):
         control_period: The period over which the input is held [s]
             (``barrier_rows="rate_aware"`` only).
         rate_aware_poles: The poles p_1, p_2, p_3 [1/s] of those rows.
+        row_uncertainty: With the rate-aware rows, a relative error ``mu`` of the
+            model's accelerations the rows must hold against (the thrusters' and the
+            joint torques' effect each off by a factor in ``[1 - mu, 1 + mu]``, the
+            drift by ``mu`` of itself): four rows per scalar barrier
+            (:func:`~aiauv_gym.control.barriers.rate_aware.robust_rows`), for model
+            mismatch. ``None`` (default): the nominal rows.
 
     Attributes:
         context_fn: ``(x, t) -> ControlContext`` the rate-aware rows evaluate along the
@@ -259,6 +265,7 @@ class CLFECBFController(ControllerBase):
         barrier_rows: str = "ecbf",
         control_period: float | None = None,
         rate_aware_poles: Sequence[float] = (1.0, 2.0, 6.0),
+        row_uncertainty: float | None = None,
     ) -> None:
         self._check_levels(
             levels, EqualityTask | Barrier, "level items must be EqualityTask or Barrier"
@@ -284,7 +291,17 @@ class CLFECBFController(ControllerBase):
         self.condition_levels = condition_levels
         check_choice("preserve", preserve, PRESERVE_MODES)
         self.preserve = preserve
-        shapes = [self._shape(level, preserve == "outputs") for level in self.levels]
+        check_choice("barrier_rows", barrier_rows, BARRIER_ROWS)
+        if row_uncertainty is not None:
+            if barrier_rows != "rate_aware":
+                raise ConfigurationError('row_uncertainty needs barrier_rows="rate_aware"')
+            if not 0.0 <= float(row_uncertainty) < 1.0:
+                raise ConfigurationError(
+                    f"row_uncertainty must be in [0, 1), got {row_uncertainty}"
+                )
+        self.row_uncertainty = None if row_uncertainty is None else float(row_uncertainty)
+        per = 1 if self.row_uncertainty is None else 4
+        shapes = [self._shape(level, preserve == "outputs", per) for level in self.levels]
         self.qp = HierarchicalQP(
             model.n_inputs,
             shapes,
@@ -296,7 +313,6 @@ class CLFECBFController(ControllerBase):
             carry_barriers=carry_barriers,
         )
         self.u_prev = np.zeros(model.n_inputs)
-        check_choice("barrier_rows", barrier_rows, BARRIER_ROWS)
         self.barrier_rows = barrier_rows
         self._rate_aware: RateAwareECBF | None = None
         if barrier_rows == "rate_aware":
@@ -306,11 +322,11 @@ class CLFECBFController(ControllerBase):
         self.context_fn: Callable[[np.ndarray, float], ControlContext] | None = None
 
     @staticmethod
-    def _shape(level: list, outputs: bool) -> LevelShape:
+    def _shape(level: list, outputs: bool, per: int = 1) -> LevelShape:
         tasks = [i for i in level if isinstance(i, EqualityTask)]
         bars = [b for b in level if isinstance(b, Barrier)]
-        n_soft = sum(b.size for b in bars if b.slack_weight is not None)
-        n_hard = sum(b.size for b in bars if b.slack_weight is None)
+        n_soft = per * sum(b.size for b in bars if b.slack_weight is not None)
+        n_hard = per * sum(b.size for b in bars if b.slack_weight is None)
         n_task = sum(t.dim for t in tasks) if outputs else 0
         return LevelShape(len(tasks), n_hard, n_soft, n_task)
 
@@ -391,7 +407,12 @@ class CLFECBFController(ControllerBase):
                         bar_outs.append(out)
             if bars:
                 bar_rows = self._rate_aware.rows(
-                    bars, ctx, self.u_prev, bar_outs, context_fn=self.context_fn
+                    bars,
+                    ctx,
+                    self.u_prev,
+                    bar_outs,
+                    context_fn=self.context_fn,
+                    uncertainty=self.row_uncertainty,
                 )
             levels.append(Level(clf_rows, bar_rows, np.vstack(task_rows) if outputs else None))
         result = self.qp.solve(levels, self.objectives(list(ios.values()), ctx), self.u_prev)

@@ -325,7 +325,7 @@ def hold_rollout(
     ``V = 0.5 zeta^T M zeta + 0.5 K_p e^T M e`` does not grow (to first order in the
     change of M), so ``||e(t)||_M <= sqrt(2 V / K_p)`` and a barrier moves at most
     ``q_i (sqrt(2 V / K_p) + ||e||_M)`` after the rollout (``tail_factor`` on top;
-    ``q_i`` as in :func:`~aiauv_gym.wrappers.certificate.rollout`).
+    q_i as in :func:`~aiauv_gym.wrappers.certificate.rollout`).
 
     Returns ``(code, min_margin, steps)``: code 0 certified, 1 barrier, 2 horizon,
     3 diverged.
@@ -680,7 +680,7 @@ def hold_tube_profiles(
     ``eps_ddot = a(t)`` in the first period (the candidate held, no feedback) and
     ``eps_ddot = c_k + a(t)``, ``c_k = -K_p eps(t_k) - K eps_dot(t_k)`` in period
     k >= 1 (``K_p = K^2/4``), with ``|a(t)| <= a_c + a_z S_z(t) + a_e S_e(t) + a_r (dt
-    + s)`` after the first period (``S_z``, ``S_e``: :func:`hold_decay_shapes`, the
+    + s)`` after the first period (S_z, S_e: :func:`hold_decay_shapes`, the
     model's own acceleration, on which the mismatch acts; s the time since the first
     period). The sampled loop is not positive (its impulse response changes sign for
     large ``K dt``), so each bound is ``sum |g(t, tau)| b(tau)`` over the loop's impulse
@@ -1190,7 +1190,7 @@ class RobustCertifier(_CertifierBase):
         terms: in the first period ``|M^-1 B u0| + |M^-1 n(x, 0)|``, after it
         ``|M^-1 n(x, 0)|`` (holding) plus ``K |zeta_1|`` decaying at rate K) and the
         sensor-noise bound as the initial error. With :attr:`hold`, the backup's own
-        acceleration bound includes its hold term (``K_p |e_1|``, ``e_1`` the hold
+        acceleration bound includes its hold term (``K_p |e_1|``, e_1 the hold
         error where it begins: zero for a fresh hold point, else from ``hold_q``) and
         the mismatch on the holding force, ``mu |M^-1 n(x, 0)|``, acts as a persistent
         force (bounded under the hold, :func:`hold_tube_profiles`).

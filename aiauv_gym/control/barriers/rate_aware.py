@@ -90,6 +90,41 @@ from aiauv_gym.model.actuation import actuation_index_directional_kernel
 from aiauv_gym.model.dynamics import kinematic_rates
 
 
+def robust_rows(
+    a: np.ndarray, b: np.ndarray, drift: np.ndarray, n_thrusters: int, mu: float
+) -> tuple[np.ndarray, np.ndarray]:
+    r"""The rows ``a u >= b`` made robust to a relative error ``mu`` of the accelerations.
+
+    Each row is ``psi(x, u) = d + a u >= psi_req`` with ``b = psi_req - d`` (``d`` its
+    drift :math:`L_f^2 h`). The plant's is ``d' + f_T a_T u_T + f_\tau a_\tau u_\tau``
+    (thruster and joint-torque columns) with ``f_T, f_tau in [1 - mu, 1 + mu]`` and
+    ``|d' - d| <= mu |d|``: linear in ``(f_T, f_tau)``, so it holds for all of them
+    iff at the four vertices, with the drift at its worst:
+    ``f_T a_T u_T + f_tau a_tau u_tau >= b + mu |d|``.
+
+    Args:
+        a: Rows, shape (r, m) (the first ``n_thrusters`` columns the thrusters').
+        b: Bounds, shape (r,).
+        drift: ``d`` per row, shape (r,).
+        n_thrusters: Number of thruster columns.
+        mu: Relative error, in [0, 1).
+
+    Returns:
+        ``(a4, b4)`` of shape (4r, m) and (4r,): row i's vertices at ``4i .. 4i+3``.
+    """
+    if not 0.0 <= mu < 1.0:
+        raise ParameterError(f"row uncertainty must be in [0, 1), got {mu}")
+    r = a.shape[0]
+    a4 = np.repeat(a, 4, axis=0)
+    b4 = np.repeat(b + mu * np.abs(drift), 4)
+    for v, (ft, fq) in enumerate(
+        ((1 - mu, 1 - mu), (1 - mu, 1 + mu), (1 + mu, 1 - mu), (1 + mu, 1 + mu))
+    ):
+        a4[v::4, :n_thrusters] *= ft
+        a4[v::4, n_thrusters:] *= fq
+    return a4, b4
+
+
 class RateAwareECBF:
     """Build sampled relative-degree-3 ECBF rows for any :class:`Barrier` (module doc).
 
@@ -148,6 +183,7 @@ class RateAwareECBF:
         u_prev: np.ndarray,
         outputs: Sequence[BarrierOutput] | None = None,
         context_fn: Callable[[np.ndarray, float], ControlContext] | None = None,
+        uncertainty: float | None = None,
     ) -> list[BarrierRow]:
         """The rate-aware rows ``a . u >= b`` of every barrier, in order.
 
@@ -157,10 +193,16 @@ class RateAwareECBF:
             u_prev: Input held over the previous step [N, N m]. Shape (m,).
             outputs: ``barrier.output(ctx)`` of each barrier, if already computed.
             context_fn: Builder of the context along the flow (:meth:`flow_context`).
+            uncertainty: A relative error ``mu`` of the model's accelerations: the
+                row ``psi(x, u) = L_f^2 h + a u >= psi_req`` must hold for the
+                thrusters' part of ``a u`` and the joint torques' part each scaled by
+                any factor in ``[1 - mu, 1 + mu]`` and the drift ``L_f^2 h`` off by
+                ``mu |L_f^2 h|``: linear in the two factors, so its four vertices
+                (:func:`robust_rows`). ``None``: the nominal rows.
 
         Returns:
-            One :class:`BarrierRow` per scalar barrier; a = J_h M^-1 B, b in units
-            of h_ddot.
+            One :class:`BarrierRow` per scalar barrier (four with ``uncertainty``,
+            per barrier in a row); a = J_h M^-1 B, b in units of h_ddot.
         """
         u_prev = np.asarray(u_prev, dtype=np.float64)
         outs = [b.output(ctx) for b in barriers] if outputs is None else list(outputs)
@@ -187,12 +229,17 @@ class RateAwareECBF:
             self.dt,
             *self.poles,
         )
+        if uncertainty is not None:
+            n_thr = ctx.terms.B.shape[1] - self.model.n_joints
+            a, b_all = robust_rows(a, b_all, lf2, n_thr, float(uncertainty))
+        per = 1 if uncertainty is None else 4
         rows: list[BarrierRow] = []
         k = 0
         for barrier in barriers:
             rows.extend(
-                BarrierRow(a[k + i], float(b_all[k + i]), barrier.slack_weight, barrier.names[i])
+                BarrierRow(a[r], float(b_all[r]), barrier.slack_weight, barrier.names[i])
                 for i in range(barrier.size)
+                for r in range(per * (k + i), per * (k + i + 1))
             )
             k += barrier.size
         return rows
