@@ -114,7 +114,6 @@ def robust_rows(
     """
     if not 0.0 <= mu < 1.0:
         raise ParameterError(f"row uncertainty must be in [0, 1), got {mu}")
-    r = a.shape[0]
     a4 = np.repeat(a, 4, axis=0)
     b4 = np.repeat(b + mu * np.abs(drift), 4)
     for v, (ft, fq) in enumerate(
