@@ -666,8 +666,8 @@ def test_robust_rows_hold_for_every_acceleration_error_inside_mu(eelume):
             fq, fd = rng.uniform(1 - mu, 1 + mu), rng.uniform(-mu, mu)
             for i, row in enumerate(rows):
                 # the plant's psi - psi_req at the input: f_T a_T u_T + f_q a_q u_q + d'
-                def gap(u, row=row, i=i, ft=ft, fq=fq, fd=fd):
-                    return ft * row.a[:p] @ u[:p] + fq * row.a[p:] @ u[p:] - row.b - fd * lf2[i]
+                def gap(u, row=row, d=fd * lf2[i], ft=ft, fq=fq):
+                    return ft * row.a[:p] @ u[:p] + fq * row.a[p:] @ u[p:] - row.b - d
 
                 assert gap(step.u) >= -1e-6 * max(1.0, abs(row.b)), row.name
                 worst_nominal = min(worst_nominal, gap(nominal.u))
