@@ -251,9 +251,14 @@ def table(summary: list[dict]) -> str:
 
 BEGIN = "<!-- {name} table: begin -->"
 END = "<!-- {name} table: end -->"
-TABLES = ("ocean_reference", "ocean_reference mismatch", "ocean_reference rate_aware")
+TABLES = (
+    "ocean_reference",
+    "ocean_reference mismatch",
+    "ocean_reference rate_aware",
+    "ocean_reference robust_rows",
+)
 """The tables of docs/ocean.md this script writes (``--table``): the full one, the
-mismatch before/after one and the rate-aware barrier rows' one."""
+mismatch before/after one, the rate-aware barrier rows' one and the robust rows' one."""
 
 
 def write_docs(text: str, path: Path, name: str = "ocean_reference") -> None:
