@@ -174,6 +174,45 @@ def test_rate_aware_rows_keep_the_joint_limits_in_a_current():
     assert min(info["min_barrier"] for *_, info, _ in rows) >= 0.0
 
 
+def test_robust_rows_hold_the_joint_limits_under_mismatch():
+    """Still water, +15 % mismatch (masses and added mass x1.15, damping and thrust
+    x0.85), seed 1: the rate-aware rows with thrust gains estimated cross a barrier
+    (160 steps, down to -1.0, docs/ocean.md); robust to a 20 % acceleration error the
+    controller reaches the target with every barrier >= 0."""
+    plant = VehicleParams.eelume().perturbed(
+        mass=1.15, added_mass=1.15, damping=0.85, thruster_gains=0.85
+    )
+    kw = {"base_attitude": True, "barrier_rows": "rate_aware", "observer": MISMATCH_OBSERVER}
+    rows = _run({"plant_params": plant}, 600, seed=1, row_uncertainty=0.2, **kw)
+    assert rows[-1][2]["is_success"]
+    assert min(info["min_barrier"] for *_, info, _ in rows) >= 0.0
+    nominal = _run({"plant_params": plant}, 600, seed=1, **kw)
+    assert min(info["min_barrier"] for *_, info, _ in nominal) < -0.1
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("f", [0.15, -0.15])
+def test_robust_rows_under_mismatch_twenty_episodes(f):
+    """20 seeded still-water episodes, +-15 % mismatch (docs/ocean.md: 20 of 20 each)."""
+    plant = VehicleParams.eelume().perturbed(
+        mass=1 + f, added_mass=1 + f, damping=1 - f, thruster_gains=1 - f
+    )
+    successes = violating = 0
+    for seed in range(20):
+        rows = _run(
+            {"plant_params": plant},
+            600,
+            seed=seed,
+            base_attitude=True,
+            barrier_rows="rate_aware",
+            observer=MISMATCH_OBSERVER,
+            row_uncertainty=0.2,
+        )
+        successes += bool(rows[-1][2]["is_success"])
+        violating += any(info["min_barrier"] < -1e-3 for *_, info, _ in rows)
+    assert successes >= 16 and violating == 0
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("barrier_rows", ["ecbf", "rate_aware"])
 def test_reference_controller_in_current_twenty_episodes(barrier_rows):
