@@ -479,6 +479,53 @@ def predict(x: np.ndarray, u: np.ndarray, plant: tuple):
     return x
 
 
+@njit(**_INLINE)
+def _rollout_period(
+    x: np.ndarray,
+    xn: np.ndarray,
+    u: np.ndarray,
+    h: float,
+    n_sub: int,
+    method: int,
+    pk: tuple,
+    ws: tuple,
+    cws: tuple,
+    safe_set: tuple,
+    vals: np.ndarray,
+    margins: np.ndarray,
+    row: int,
+    lowest: float,
+):
+    """One control period of a rollout with u held: its substeps and barrier checks.
+
+    Integrates x in place (the two state buffers swap; the current state is returned
+    first), leaves the model terms, Jacobians and barriers of the period's end in
+    ``ws`` and ``vals`` for the backup and the tail, and tracks the lowest
+    ``h_i - margins[row, i]``. Returns ``(code, period, lowest, x, xn)``: code 0 the
+    period completed, 1 a barrier fell below its margin, 3 the state diverged.
+    """
+    period = np.inf
+    for _ in range(n_sub):
+        integ.substep_ws(x, u, h, method, pk, ws, xn, True)
+        x, xn = xn, x
+        for i in range(x.shape[0]):
+            if not math.isfinite(x[i]):
+                return 3, period, lowest, x, xn
+        dyn.assemble_ws(x, pk, ws)  # for the barriers, the backup and the next k1
+        dyn.factor_ws(ws)
+        dyn.jacobians_ws(pk, ws)
+        _barriers_ws(x, pk, ws, cws, safe_set, vals)
+        for i in range(vals.shape[0]):
+            gap = vals[i] - margins[row, i]
+            if gap < period:
+                period = gap
+        if period < lowest:
+            lowest = period
+        if lowest < 0.0:
+            return 1, period, lowest, x, xn
+    return 0, period, lowest, x, xn
+
+
 @njit(**_JIT)
 def _rollout_core(
     x0: np.ndarray,
@@ -520,28 +567,12 @@ def _rollout_core(
     for step in range(max_steps):
         plan[step, :] = u
         row = step * stride
-        period = np.inf
-        for _ in range(n_sub):
-            integ.substep_ws(x, u, h, method, pk, ws, xn, True)
-            x, xn = xn, x
-            for i in range(x.shape[0]):
-                if not math.isfinite(x[i]):
-                    period_min[step] = period
-                    return 3, lowest, step + 1
-            dyn.assemble_ws(x, pk, ws)  # for the barriers, the brake and the next k1
-            dyn.factor_ws(ws)
-            dyn.jacobians_ws(pk, ws)
-            _barriers_ws(x, pk, ws, cws, safe_set, vals)
-            for i in range(nb):
-                gap = vals[i] - margins[row, i]
-                if gap < period:
-                    period = gap
-            if period < lowest:
-                lowest = period
-            if lowest < 0.0:
-                period_min[step] = period
-                return 1, lowest, step + 1
+        code, period, lowest, x, xn = _rollout_period(
+            x, xn, u, h, n_sub, method, pk, ws, cws, safe_set, vals, margins, row, lowest
+        )
         period_min[step] = period
+        if code:
+            return code, lowest, step + 1
         states[step, :] = x
         unclipped, energy = _backup_ws(x, pk, ws, cws, gain, u, du_max, u_max, u_next, station)
         if unclipped:

@@ -60,17 +60,16 @@ from aiauv_gym.control.safe_set import SafeSet
 from aiauv_gym.errors import ConfigurationError
 from aiauv_gym.model import actuation as act
 from aiauv_gym.model import dynamics as dyn
-from aiauv_gym.model import integrators as integ
 from aiauv_gym.model import packed
 from aiauv_gym.wrappers.certificate import (
     Certificate,
     _backup_terms,
-    _barriers_ws,
     _cert_workspace,
     _CertifierBase,
     _least_norm_in_box,
     _momentum_ws,
     _rollout_core,
+    _rollout_period,
     _same_bits,
     _tail_holds_ws,
     backup_input,
@@ -353,28 +352,12 @@ def hold_rollout(
     lowest = np.inf
     for step in range(max_steps):
         plan[step, :] = u
-        period = np.inf
-        for _ in range(n_sub):
-            integ.substep_ws(x, u, h, method, pk, ws, xn, True)
-            x, xn = xn, x
-            for i in range(x.shape[0]):
-                if not math.isfinite(x[i]):
-                    period_min[step] = period
-                    return 3, lowest, step + 1
-            dyn.assemble_ws(x, pk, ws)  # for the barriers, the backup and the next k1
-            dyn.factor_ws(ws)
-            dyn.jacobians_ws(pk, ws)
-            _barriers_ws(x, pk, ws, cws, safe_set, vals)
-            for i in range(nb):
-                gap = vals[i] - margins[step, i]
-                if gap < period:
-                    period = gap
-            if period < lowest:
-                lowest = period
-            if lowest < 0.0:
-                period_min[step] = period
-                return 1, lowest, step + 1
+        code, period, lowest, x, xn = _rollout_period(
+            x, xn, u, h, n_sub, method, pk, ws, cws, safe_set, vals, margins, step, lowest
+        )
         period_min[step] = period
+        if code:
+            return code, lowest, step + 1
         states[step, :] = x
         if step == 0 and fresh:
             for i in range(7 + n):
