@@ -35,6 +35,7 @@ from aiauv_gym.control.controller import (
 )
 from aiauv_gym.control.decoupled import decoupled_controller
 from aiauv_gym.control.disturbance import DisturbanceObserver, disturbed_context
+from aiauv_gym.control.hierarchy import CARRY_BARRIERS
 from aiauv_gym.control.tasks import BaseAttitudeTask
 from aiauv_gym.errors import ConfigurationError, check_choice
 from aiauv_gym.model import AIAUV
@@ -98,6 +99,11 @@ class ReferencePolicy:
         row_uncertainty: With ``barrier_rows="rate_aware"``, the relative error of
             the model's accelerations those rows hold against (the controller's
             ``row_uncertainty``): for model mismatch. ``None`` (default): none.
+        carry_barriers: How the hierarchical controller carries a level's barrier
+            rows to the level below (:class:`~aiauv_gym.control.hierarchy.HierarchicalQP`):
+            ``"value"`` (default, the thesis's (3.64)) or ``"bound"`` (their own
+            bound). In a current the values leave the base tasks of the lower level
+            too little room and the base drifts with the water (docs/ocean.md).
     """
 
     def __init__(
@@ -111,6 +117,7 @@ class ReferencePolicy:
         base_attitude: bool = False,
         barrier_rows: str = "ecbf",
         row_uncertainty: float | None = None,
+        carry_barriers: str = "value",
     ):
         if kind not in KINDS:
             raise ConfigurationError(f"kind must be one of {KINDS}, got {kind!r}")
@@ -129,6 +136,10 @@ class ReferencePolicy:
         if row_uncertainty is not None and barrier_rows != "rate_aware":
             raise ConfigurationError('row_uncertainty needs barrier_rows="rate_aware"')
         self.row_uncertainty = row_uncertainty
+        check_choice("carry_barriers", carry_barriers, CARRY_BARRIERS)
+        if kind == "decoupled" and carry_barriers != "value":
+            raise ConfigurationError("carry_barriers is for the QP controllers, not 'decoupled'")
+        self.carry_barriers = carry_barriers
         base = _unwrapped(env)
         self.env = env
         self.kind = kind
@@ -192,6 +203,8 @@ class ReferencePolicy:
             rows["control_period"] = self.dt
         if self.row_uncertainty is not None:
             rows["row_uncertainty"] = self.row_uncertainty
+        if self.carry_barriers != "value":
+            rows["carry_barriers"] = self.carry_barriers
         if not self.base_attitude:
             build = hierarchical_controller if self.kind == "hierarchical" else n_task_controller
             return tasks, build(self.model, tasks, du_max=self.du_max, **rows), None

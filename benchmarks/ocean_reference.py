@@ -92,9 +92,11 @@ MODES = (
 with the observer options :data:`baselines.policies.MISMATCH_OBSERVER` (thrust gains,
 fast residual), ``+inertia`` with those and an inertia factor, ``+rateaware`` with
 the rate-aware barrier rows (``barrier_rows="rate_aware"``), ``+robust<mu>`` with those
-rows robust to a relative acceleration error mu (``row_uncertainty=mu``); a mode may also end in
+rows robust to a relative acceleration error mu (``row_uncertainty=mu``), ``+bound`` with
+the barrier rows carried down the hierarchy at their bounds (``carry_barriers="bound"``);
+a mode may also end in
 ``+tightening<value>`` (the barriers' tightening, e.g. ``+tightening0.02``)."""
-EXTRAS = ("attitude", "gains", "inertia", "rateaware")
+EXTRAS = ("attitude", "gains", "inertia", "rateaware", "bound")
 
 
 def mode_type(text: str) -> str:
@@ -119,7 +121,7 @@ def mode_type(text: str) -> str:
         if extra.startswith(("tightening", "robust")):
             continue
         if extra not in EXTRAS or (
-            extra not in ("attitude", "rateaware") and disturbance != "observer"
+            extra not in ("attitude", "rateaware", "bound") and disturbance != "observer"
         ):
             raise argparse.ArgumentTypeError(f"unknown extra {extra!r} in mode {text!r}")
     return text
@@ -167,6 +169,7 @@ def episode(args: tuple[str, str, int]) -> dict:
         observer=observer_options(extras),
         barrier_rows="rate_aware" if "rateaware" in extras else "ecbf",
         row_uncertainty=row_uncertainty,
+        carry_barriers="bound" if "bound" in extras else "value",
     )
     obs, _ = env.reset(seed=i)
     base = env.unwrapped
@@ -256,9 +259,11 @@ TABLES = (
     "ocean_reference mismatch",
     "ocean_reference rate_aware",
     "ocean_reference robust_rows",
+    "ocean_reference bound",
 )
 """The tables of docs/ocean.md this script writes (``--table``): the full one, the
-mismatch before/after one, the rate-aware barrier rows' one and the robust rows' one."""
+mismatch before/after one, the rate-aware barrier rows' one, the robust rows' one and
+the one with the barrier rows carried at their bounds."""
 
 
 def write_docs(text: str, path: Path, name: str = "ocean_reference") -> None:
