@@ -190,6 +190,33 @@ def test_robust_rows_hold_the_joint_limits_under_mismatch():
     assert min(info["min_barrier"] for *_, info, _ in nominal) < -0.1
 
 
+def test_barrier_rows_carried_at_their_bounds_hold_the_base_in_a_current():
+    """Seed 8, 0.25 m/s along x (docs/ocean.md, "The base drift"): with the barrier rows
+    carried at their values the lower level cannot hold the base and it drifts with the
+    water; carried at their bounds it stays within a few decimetres."""
+    drift = {}
+    for carry in ("value", "bound"):
+        env = gym.make(ENV, action_mode="inputs", current=(0.25, 0.0, 0.0))
+        policy = ReferencePolicy(
+            env,
+            "hierarchical",
+            disturbance="observer",
+            base_attitude=True,
+            barrier_rows="rate_aware",
+            carry_barriers=carry,
+        )
+        obs, _ = env.reset(seed=8)
+        start = env.unwrapped.state[:3].copy()
+        worst = 0.0
+        for _ in range(200):
+            obs, *_ = env.step(policy.predict(obs)[0])
+            worst = max(worst, float(np.linalg.norm(env.unwrapped.state[:3] - start)))
+        drift[carry] = worst
+    assert drift["value"] > 1.0 and drift["bound"] < 0.5, drift
+    with pytest.raises(ConfigurationError, match="carry_barriers"):
+        ReferencePolicy(env, "hierarchical", carry_barriers="values")
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("f", [0.15, -0.15])
 def test_robust_rows_under_mismatch_twenty_episodes(f):
