@@ -260,10 +260,11 @@ TABLES = (
     "ocean_reference rate_aware",
     "ocean_reference robust_rows",
     "ocean_reference bound",
+    "ocean_reference recommended",
 )
 """The tables of docs/ocean.md this script writes (``--table``): the full one, the
-mismatch before/after one, the rate-aware barrier rows' one, the robust rows' one and
-the one with the barrier rows carried at their bounds."""
+mismatch before/after one, the rate-aware barrier rows' one, the robust rows' one, the
+one with the barrier rows carried at their bounds and the recommended configuration's."""
 
 
 def write_docs(text: str, path: Path, name: str = "ocean_reference") -> None:

@@ -240,6 +240,35 @@ def test_robust_rows_under_mismatch_twenty_episodes(f):
     assert successes >= 16 and violating == 0
 
 
+RECOMMENDED_OCEAN = {
+    "base_attitude": True,
+    "barrier_rows": "rate_aware",
+    "observer": MISMATCH_OBSERVER,
+    "row_uncertainty": 0.15,
+    "carry_barriers": "bound",
+}
+"""docs/ocean.md, "The recommended configuration for an unknown ocean"."""
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("f", [None, 0.15])
+def test_recommended_configuration_in_a_current_twenty_episodes(f):
+    """0.25 m/s along 45 deg * (seed mod 8), alone and with +15 % mismatch (docs/ocean.md:
+    20 of 20 each, no violating step)."""
+    successes = violating = 0
+    for seed in range(20):
+        psi = math.radians(45.0 * (seed % 8))
+        kw: dict = {"current": 0.25 * np.array([math.cos(psi), math.sin(psi), 0.0])}
+        if f is not None:
+            kw["plant_params"] = VehicleParams.eelume().perturbed(
+                mass=1 + f, added_mass=1 + f, damping=1 - f, thruster_gains=1 - f
+            )
+        rows = _run(kw, 600, seed=seed, **RECOMMENDED_OCEAN)
+        successes += bool(rows[-1][2]["is_success"])
+        violating += any(info["min_barrier"] < 0.0 for *_, info, _ in rows)
+    assert successes >= 16 and violating == 0
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("barrier_rows", ["ecbf", "rate_aware"])
 def test_reference_controller_in_current_twenty_episodes(barrier_rows):
