@@ -30,8 +30,8 @@ KEEP = "aiauv_gym/AIAUVStationKeeping-v1"
 def _compare(env_id, kwargs, filter_kwargs=None, n=3, steps=30, limit=10, mode=None, seed=3):
     """Step both filtered vector envs with the same random actions; assert all equal.
 
-    Returns the counts of the candidates applied (over all vehicles and steps) and the
-    number of episode ends.
+    Returns the counts of the candidates applied (over all vehicles and steps), the
+    number of episode ends and the native filter's projections by path.
     """
     mode = AutoresetMode.NEXT_STEP if mode is None else mode
     filter_kwargs = filter_kwargs or {}
@@ -71,24 +71,28 @@ def _compare(env_id, kwargs, filter_kwargs=None, n=3, steps=30, limit=10, mode=N
                 got = infos["safety"]["candidate"][infos["_safety"]]
                 counts += np.bincount(got, minlength=6)
         ends += int(np.sum(out_b[2] | out_b[3]))
+    paths = dict(native.projection_paths, batched=native.batched_projection)
     native.close()
     sync.close()
-    return counts, ends
+    return counts, ends, paths
 
 
 @pytest.mark.parametrize("env_id", [REACH, KEEP])
 @pytest.mark.parametrize("action_mode", ["inputs", "input_rates"])
 def test_bit_for_bit_with_single_filters_across_autoreset(env_id, action_mode):
-    counts, ends = _compare(env_id, {"action_mode": action_mode})
+    counts, ends, paths = _compare(env_id, {"action_mode": action_mode})
     assert ends >= 3  # the run crossed autoresets
     assert counts.sum() > 0
+    # the default configuration projects in the compiled batch (solved or infeasible)
+    assert paths["batched"] and paths["compiled"] + paths["compiled_infeasible"] > 0, paths
+    print(paths)
 
 
 def test_intervening_filter_with_penalty_and_same_step_autoreset():
     # full-scale random inputs without a rate bound, an obstacle margin: the filter
     # intervenes at most steps and every rung above the nominal one is reached
     kwargs = {"action_mode": "inputs", "rate_limit": float("inf")}
-    counts, ends = _compare(
+    counts, ends, paths = _compare(
         REACH,
         kwargs,
         {"correction_penalty": 0.5, "mode": "hierarchical"},
@@ -100,20 +104,22 @@ def test_intervening_filter_with_penalty_and_same_step_autoreset():
     assert ends >= 4
     assert counts[0] < counts.sum() / 2  # mostly corrected
     assert counts[1:4].min() > 0, counts  # projection, blend and brake all applied
+    print(paths)
 
 
 def test_station_keeping_kicks_and_current_reach_every_candidate():
     # kicks every step and a current the filter's model does not know: the margin
     # floor, the brake certified without margins (4) and the uncertified brake (5)
     kwargs = {"action_mode": "inputs", "current": [0.6, 0.0, 0.0], "kick_probability": 1.0}
-    counts, ends = _compare(KEEP, kwargs, n=4, steps=40, limit=40)
+    counts, ends, paths = _compare(KEEP, kwargs, n=4, steps=40, limit=40)
+    print(paths)
     assert counts.min() > 0, counts
     assert ends >= 1
 
 
 def test_disabled_autoreset():
     kwargs = {"action_mode": "inputs", "kick_probability": 1.0}
-    counts, _ = _compare(KEEP, kwargs, n=3, steps=25, limit=30, mode=AutoresetMode.DISABLED)
+    counts, _, _ = _compare(KEEP, kwargs, n=3, steps=25, limit=30, mode=AutoresetMode.DISABLED)
     assert counts[0] < counts.sum()
 
 
@@ -138,3 +144,41 @@ def test_errors():
         envs.step(np.full((2, 15), np.nan))
     with pytest.raises(ConfigurationError, match="box"):
         venv.step_inputs(np.zeros((2, 15)), np.full((2, 15), 1e6))
+
+
+@pytest.mark.parametrize("rate_limit", [None, float("inf")])
+def test_compiled_projection_is_the_single_filters_bit_for_bit(rate_limit):
+    # the compiled batch against SafetyFilter._project of each vehicle, on states the
+    # filter visited and candidates of three sizes around the held input
+    from aiauv_gym.control.context import build_context
+
+    kwargs = {} if rate_limit is None else {"rate_limit": rate_limit}
+    envs = VectorSafetyFilter(make_vector_env(REACH, 6, action_mode="inputs", **kwargs))
+    assert envs.batched_projection
+    rng = np.random.default_rng(7)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        envs.reset(seed=11)
+        solved = held = 0
+        for _ in range(6):
+            envs.step(rng.uniform(-0.3, 0.3, (6, 15)).astype(np.float32))
+            x, u_prev = envs.env._x, envs.env._u_prev
+            for scale in (0.5, 5.0, 40.0):
+                u_rl = u_prev + scale * rng.uniform(-1.0, 1.0, (6, 15))
+                idx = np.arange(6)
+                codes, proj = envs._project_batch(idx, u_rl, x, u_prev)
+                for e in idx:
+                    ctx = build_context(envs.env.envs[e].model, x[e].copy(), 0.0)
+                    ref, status = envs.filters[e]._project(u_rl[e], u_prev[e].copy(), ctx)
+                    if ref is None:
+                        assert codes[e] == 2 and status == "held_previous_input"
+                        held += 1
+                    else:
+                        assert codes[e] == 1 and status == "solved"
+                        assert proj[e].tobytes() == ref.tobytes()
+                        solved += 1
+    assert solved + held == 6 * 6 * 3
+    # both outcomes met (most of these QPs are infeasible: the rate-aware rows one
+    # period ahead of the held input)
+    assert solved >= 3 and held > 0, (solved, held)
+    assert envs.projection_paths["single_filter"] == 0

@@ -21,7 +21,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from aiauv_gym.model import AIAUV, DynamicsTerms, packed
+from aiauv_gym.model import AIAUV, DynamicsTerms, packed, vecops
 from aiauv_gym.model import dynamics as dyn
 from aiauv_gym.model import kinematics as kin
 
@@ -130,6 +130,7 @@ def build_context(model: AIAUV, x: np.ndarray, t: float = 0.0) -> ControlContext
         ee_position=ee_pos,
         ee_rotation=ee_rot,
         ee_jacobian=jac_e,
-        ee_twist=jac_e @ zeta,
+        # fixed-order sums (not BLAS), as the batched projection of VectorSafetyFilter
+        ee_twist=vecops.matvec(jac_e, zeta),
         ee_bias_acc=ee_bias,
     )

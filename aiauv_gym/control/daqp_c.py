@@ -300,6 +300,7 @@ class Workspaces:
         self.result = np.zeros((count, RESULT_DOUBLES))
         self.work = np.zeros((count, WORKSPACE_BYTES), dtype=np.uint8)
         self.ready = np.zeros(count, dtype=np.int64)
+        self._work_pointers = [int(self.work[k].ctypes.data) for k in range(count)]
         self.problem = np.stack(
             [
                 _problem_struct(
@@ -311,14 +312,16 @@ class Workspaces:
         )  # fmt: skip
 
     def __del__(self) -> None:
-        ready = getattr(self, "ready", None)
-        if ready is None:
+        ready, pointers = getattr(self, "ready", None), getattr(self, "_work_pointers", None)
+        if ready is None or pointers is None:
             return
-        for k in np.flatnonzero(ready):
-            w = self.work[k].ctypes.data
-            _free_workspace(w)
-            _free_ldp(w)
-        ready[:] = 0
+        # plain Python and the pointers taken at construction: at interpreter exit
+        # numpy's lazy imports (``arr.ctypes``) are gone
+        for k, w in enumerate(pointers):
+            if ready[k]:
+                _free_workspace(w)
+                _free_ldp(w)
+                ready[k] = 0
 
     def __getstate__(self) -> dict:
         raise TypeError("DAQP workspaces hold C memory and cannot be pickled")

@@ -36,6 +36,21 @@ def norm(a: np.ndarray) -> float:  # pragma: no cover - compiled
 
 
 @njit(**_JIT)
+def matvec(a: np.ndarray, v: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    """``a @ v`` for a 2-D ``a`` (k, n) and a 1-D ``v`` (n,), each row summed left to right.
+
+    Entry r is ``dot(a[r], v)``. Shape (k,).
+    """
+    out = np.empty(a.shape[0])
+    for r in range(a.shape[0]):
+        s = 0.0
+        for k in range(v.shape[0]):
+            s += a[r, k] * v[k]
+        out[r] = s
+    return out
+
+
+@njit(**_JIT)
 def rt_times(rot: np.ndarray, v: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
     """``rot.T @ v`` for a 3 x 3 ``rot`` (a world -> body rotation of a world vector).
 

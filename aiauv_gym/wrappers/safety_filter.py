@@ -488,7 +488,9 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
         batched :class:`~aiauv_gym.wrappers.VectorSafetyFilter` passes its vehicle's).
         """
         base = self.env.unwrapped
-        obj = Objective(self.W, -2.0 * self.W @ u_rl)
+        # c = -2 W u_rl summed in a fixed order (not BLAS), as VectorSafetyFilter's batch
+        u_rl = np.ascontiguousarray(u_rl, dtype=np.float64)
+        obj = Objective(self.W, vecops.matvec(-2.0 * self.W, u_rl))
         ctx = base.feedback_context if ctx is None else ctx
         levels = self._levels(self.filter_barriers(), ctx, u_prev)
         shapes = tuple(LevelShape.of(level) for level in levels)

@@ -13,11 +13,15 @@ beside a ``SyncVectorEnv`` of ``SafetyFilter`` envs).
 What is batched: the certificate. One compiled call
 (:func:`~aiauv_gym.wrappers.certificate.rollout_batch`, ``numba.prange`` over the
 vehicles, the certificate's own rollout core) certifies every vehicle's nominal
-input and computes the brake of those that failed; the projection QP (DAQP, in
-Python, the single filter's own :meth:`SafetyFilter._project`) runs only for the
-vehicles whose nominal input failed, and each later rung is one more batched call
-for the vehicles still without a certified input. The env then applies the chosen
-inputs in its own batched step (:meth:`AIAUVVectorEnv.step_inputs`).
+input and computes the brake of those that failed; the projection QP runs only for
+the vehicles whose nominal input failed, batched too for the filter's default
+configuration (rate-aware rows in one level, DAQP: context, rows and QP data in one
+compiled call, DAQP's C API in a second, the acceptance and clip in a third,
+:mod:`aiauv_gym.wrappers._projection_kernels`; ``batched_projection`` says whether
+it applies, ``projection_paths`` counts the projections by path), otherwise the
+single filter's own :meth:`SafetyFilter._project` per vehicle, and each later rung
+is one more batched call for the vehicles still without a certified input. The env
+then applies the chosen inputs in its own batched step (:meth:`AIAUVVectorEnv.step_inputs`).
 
 Not supported (:class:`~aiauv_gym.errors.ConfigurationError`): ``robust`` (the robust
 certificate's estimator is per vehicle and not batched: use ``SafetyFilter(robust=...)``
@@ -46,10 +50,13 @@ from gymnasium.vector import AutoresetMode, VectorWrapper
 from numba import njit
 
 from aiauv_gym.control.context import build_context
-from aiauv_gym.control.qp import DEFAULT_BACKEND
+from aiauv_gym.control.daqp_c import Workspaces
+from aiauv_gym.control.hierarchy import BOX_MARGIN, STATUS_HELD, STATUS_SOLVED
+from aiauv_gym.control.qp import DEFAULT_BACKEND, FEASIBILITY_TOL
 from aiauv_gym.envs import _vector_kernels as kern
 from aiauv_gym.envs.vector import AIAUVVectorEnv
 from aiauv_gym.errors import ConfigurationError
+from aiauv_gym.wrappers import _projection_kernels as proj
 from aiauv_gym.wrappers.certificate import (
     DEFAULT_BRAKE_RATE,
     DEFAULT_MAX_STEPS,
@@ -204,6 +211,7 @@ class VectorSafetyFilter(VectorWrapper):
         self._rungs = np.zeros((n, len(SOURCES)), dtype=np.int64)
         self._min_h = np.full(n, np.inf)
         self._corr = np.zeros(n)
+        self._setup_batched_projection()
 
     # ------------------------------------------------------------- reset
     def reset(
@@ -254,6 +262,105 @@ class VectorSafetyFilter(VectorWrapper):
                     f"(brake rollout: {reason}); the guarantee starts at the first certified "
                     "step"
                 )
+
+    def _setup_batched_projection(self) -> None:
+        """Buffers of the compiled projection (:mod:`._projection_kernels`), if it applies.
+
+        It covers the filter's default configuration: rate-aware rows in one level of hard
+        rows (``mode="single"``, or no obstacles), the DAQP backend, scalar input limits and
+        one nominal model; otherwise every projection runs the single filter's own
+        :meth:`SafetyFilter._project` (``batched_projection`` is False).
+        """
+        first = self.filters[0]
+        model = self.env.envs[0].model
+        ra = first._rate_aware
+        same_model = all(
+            a.tobytes() == b.tobytes() for a, b in zip(model.packed_params, self._pk, strict=True)
+        ) and all(f.env.unwrapped.model.ee_offset == model.ee_offset for f in self.filters)
+        self.batched_projection = bool(
+            first.barrier_model == "rate_aware"
+            and first.backend == "daqp"
+            and (first.mode == "single" or self._k == 0)
+            and np.ndim(first.plant.u_max) == 0
+            and np.ndim(first.plant.du_max) == 0
+            and same_model
+            and ra.model.ee_offset == self._ee_offset
+        )
+        #: projections so far by path: solved or found infeasible in the compiled batch,
+        #: or run by the single filter (not covered, or a Clarabel re-solve)
+        self.projection_paths = {"compiled": 0, "compiled_infeasible": 0, "single_filter": 0}
+        if not self.batched_projection:
+            return
+        n, m = self.num_envs, first.m
+        rows = self._k + 1 + 2 * model.n_joints
+        self._qp_ws = Workspaces(n, m, rows)
+        self._qp_code = np.zeros(n, dtype=np.int64)
+        self._qp_flags = np.zeros(n, dtype=np.int64)
+        self._qp_lo = np.zeros((n, m))
+        self._qp_hi = np.zeros((n, m))
+        self._qp_out = np.zeros((n, m))
+        self._qp_centers = np.zeros((n, self._k, 3))
+        self._qp_clearances = np.zeros((n, self._k))
+        self._qp_key: list[Any] = [None] * n
+        self._qp_sigma_min = 0.0
+        self._qp_limits = np.zeros((model.n_joints, 2))
+        self._qp_consts = (
+            float(ra.eps), float(ra.dt), *ra.poles, np.ascontiguousarray(first.W),
+            np.ascontiguousarray(-2.0 * first.W), float(first.plant.u_max),
+            float(first.plant.du_max), BOX_MARGIN,
+        )  # fmt: skip
+
+    def _projection_plan(self, e: int) -> bool:
+        """Refresh vehicle e's rows data from its filter's barriers; False if not covered."""
+        filt = self.filters[e]
+        barriers = filt.filter_barriers()
+        plan = filt._rate_aware._compiled_plan(barriers)
+        if plan is None:
+            return False
+        centers, clearances, sigma_min, limits = plan
+        if self._qp_key[e] is not barriers:
+            if centers.shape[0] != self._k:
+                return False
+            first = self._qp_key.count(None) == len(self._qp_key)
+            if first:
+                self._qp_sigma_min, self._qp_limits[:] = float(sigma_min), limits
+            elif sigma_min != self._qp_sigma_min or limits.tobytes() != self._qp_limits.tobytes():
+                return False
+            self._qp_centers[e] = centers
+            self._qp_clearances[e] = clearances
+            self._qp_key[e] = barriers
+        return True
+
+    def _project_batch(
+        self, left: np.ndarray, u_rl: np.ndarray, x: np.ndarray, u_prev: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The projections of vehicles ``left``: ``(codes, projections)`` (rows as ``left``).
+
+        Codes :data:`._projection_kernels.CODE_SOLVED` (the projection), ``CODE_HELD`` (none)
+        or ``CODE_PYTHON`` (run :meth:`SafetyFilter._project` for it).
+        """
+        covered = np.array([self._projection_plan(int(e)) for e in left], dtype=np.bool_)
+        group = np.ascontiguousarray(left[covered], dtype=np.int64)
+        code = self._qp_code
+        code[left] = proj.CODE_PYTHON
+        if group.size:
+            ws = self._qp_ws
+            eps, dt, p1, p2, p3, W, m2W, u_max, du_max, margin = self._qp_consts
+            proj.projection_qp_data(
+                group, x, np.ascontiguousarray(u_rl, dtype=np.float64), u_prev, self._pk,
+                self._ee_offset, self._qp_centers, self._qp_clearances, self._qp_sigma_min,
+                self._qp_limits, eps, dt, p1, p2, p3, W, m2W, u_max, du_max, margin, ws.H,
+                ws.f, ws.A, ws.bupper, ws.blower, self._qp_lo, self._qp_hi, code,
+            )  # fmt: skip
+            proj.projection_solve(
+                group, code, ws.ready, ws.work, ws.problem, ws.result, ws.x, ws.lam,
+                self._qp_flags,
+            )  # fmt: skip
+            proj.projection_accept(
+                group, code, self._qp_flags, ws.x, ws.A, ws.bupper, ws.blower, self._qp_lo,
+                self._qp_hi, FEASIBILITY_TOL, self._qp_out,
+            )  # fmt: skip
+        return code[left], self._qp_out[left]
 
     # -------------------------------------------------------------- step
     def step(
@@ -442,7 +549,22 @@ class VectorSafetyFilter(VectorWrapper):
             return _decision(applied, rung, certified, steps, margin, rollouts, qp_status)
         anchor = u_rl.copy()
         with_projection = []
-        for e in left:
+        if self.batched_projection:
+            codes, projections = self._project_batch(left, u_rl, x, u_prev)
+        else:
+            codes, projections = np.full(left.size, proj.CODE_PYTHON), None
+        paths = self.projection_paths
+        paths["compiled"] += int(np.count_nonzero(codes == proj.CODE_SOLVED))
+        paths["compiled_infeasible"] += int(np.count_nonzero(codes == proj.CODE_HELD))
+        paths["single_filter"] += int(np.count_nonzero(codes == proj.CODE_PYTHON))
+        for i, e in enumerate(left):
+            if codes[i] == proj.CODE_SOLVED:
+                anchor[e], qp_status[e] = projections[i], STATUS_SOLVED
+                with_projection.append(e)
+                continue
+            if codes[i] == proj.CODE_HELD:
+                qp_status[e] = STATUS_HELD
+                continue
             ctx = build_context(venv.envs[e].model, x[e].copy(), float(self._t[e]))
             projection, qp_status[e] = self.filters[e]._project(u_rl[e], u_prev[e].copy(), ctx)
             if projection is not None:
