@@ -60,6 +60,31 @@ an acceleration the plant does not produce and the joints settle past their limi
 (docs/ocean.md, "Mismatch"). With sensor noise the fast residual passes more
 noise into the model."""
 
+UNKNOWN_OCEAN_GAINS = ThesisGains(tightening=0.03)
+"""Gains of :data:`UNKNOWN_OCEAN`: the thesis's with a barrier tightening of 0.03. The
+rows robust to a 15 % acceleration error do not cover the -15 % plant in a current
+(masses x0.85, thrust and damping x1.15: the input's and the drag's effects off by up to
+1.35); with the 0.01 of :data:`DISTURBANCE_GAINS` one episode of 20 went 0.020 below a
+joint limit (docs/ocean.md, "The recommended configuration for an unknown ocean")."""
+
+UNKNOWN_OCEAN: dict[str, Any] = {
+    "disturbance": "observer",
+    "observer": MISMATCH_OBSERVER,
+    "base_attitude": True,
+    "barrier_rows": "rate_aware",
+    "row_uncertainty": 0.15,
+    "carry_barriers": "bound",
+    "gains": UNKNOWN_OCEAN_GAINS,
+}
+"""The reference controller's options for an ocean it does not know:
+``ReferencePolicy(env, "hierarchical", **UNKNOWN_OCEAN)``. The online current and
+thrust-gain estimate, the base attitude held, the rate-aware barrier rows robust to a
+15 % acceleration error and carried to the lower level at their bounds, a 0.03 barrier
+tightening. Measured over 20 seeded Reach episodes per condition (docs/ocean.md): a
+0.25 m/s current from 8 directions, a Gauss-Markov current, +-15 % and +-20 % mismatch
+in that current and +-15 % in still water each 18-20 of 20 with no violating step;
+not for sensor noise (1-3 of 20)."""
+
 
 class ReferencePolicy:
     """The thesis's CLF-ECBF QP controller as an SB3-style policy.

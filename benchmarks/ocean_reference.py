@@ -261,10 +261,12 @@ TABLES = (
     "ocean_reference robust_rows",
     "ocean_reference bound",
     "ocean_reference recommended",
+    "ocean_reference recommended 60",
 )
 """The tables of docs/ocean.md this script writes (``--table``): the full one, the
 mismatch before/after one, the rate-aware barrier rows' one, the robust rows' one, the
-one with the barrier rows carried at their bounds and the recommended configuration's."""
+one with the barrier rows carried at their bounds, the recommended configuration's
+and its 60-episode check."""
 
 
 def write_docs(text: str, path: Path, name: str = "ocean_reference") -> None:

@@ -15,7 +15,7 @@ from aiauv_gym.errors import ConfigurationError
 from aiauv_gym.model import AIAUV, VehicleParams
 from aiauv_gym.model.current import GaussMarkovCurrent
 from baselines import ReferencePolicy
-from baselines.policies import MISMATCH_OBSERVER
+from baselines.policies import DISTURBANCE_GAINS, MISMATCH_OBSERVER, UNKNOWN_OCEAN
 
 ENV = "aiauv_gym/AIAUVReach-v1"
 CONVERGENCE_S = 2.0
@@ -240,29 +240,47 @@ def test_robust_rows_under_mismatch_twenty_episodes(f):
     assert successes >= 16 and violating == 0
 
 
-RECOMMENDED_OCEAN = {
-    "base_attitude": True,
-    "barrier_rows": "rate_aware",
-    "observer": MISMATCH_OBSERVER,
-    "row_uncertainty": 0.15,
-    "carry_barriers": "bound",
-}
-"""docs/ocean.md, "The recommended configuration for an unknown ocean"."""
+RECOMMENDED_OCEAN = {k: v for k, v in UNKNOWN_OCEAN.items() if k != "disturbance"}
+"""docs/ocean.md, "The recommended configuration for an unknown ocean" (``_run`` sets
+the disturbance mode)."""
+
+
+def _mismatched_current(f: float, seed: int) -> dict:
+    """Env kwargs: 0.25 m/s along 45 deg * (seed mod 8), masses x(1 + f), thrust and
+    damping x(1 - f) (``benchmarks/ocean_reference.py``'s conditions)."""
+    psi = math.radians(45.0 * (seed % 8))
+    return {
+        "current": 0.25 * np.array([math.cos(psi), math.sin(psi), 0.0]),
+        "plant_params": VehicleParams.eelume().perturbed(
+            mass=1 + f, added_mass=1 + f, damping=1 - f, thruster_gains=1 - f
+        ),
+    }
+
+
+def test_unknown_ocean_tightening_keeps_the_joint_limit_under_minus_15_percent():
+    """Seed 13 of the -15 % mismatch in 0.25 m/s (current at 225 deg): with the 0.01
+    tightening the robust rows' uncovered acceleration error (thrust and drag x1.35 of
+    the model's) takes joint 7 below its limit near the end (-0.020, docs/ocean.md);
+    with UNKNOWN_OCEAN's 0.03 no barrier goes below zero (the episode still ends short
+    of the target: the base drifts in this start)."""
+    kw = _mismatched_current(-0.15, 13)
+    old = _run(kw, 600, seed=13, **{**RECOMMENDED_OCEAN, "gains": DISTURBANCE_GAINS})
+    assert min(info["min_barrier"] for *_, info, _ in old) < -0.005
+    rows = _run(kw, 600, seed=13, **RECOMMENDED_OCEAN)
+    assert len(rows) == 600
+    assert min(info["min_barrier"] for *_, info, _ in rows) >= 0.0
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("f", [None, 0.15])
+@pytest.mark.parametrize("f", [None, 0.15, -0.15])
 def test_recommended_configuration_in_a_current_twenty_episodes(f):
-    """0.25 m/s along 45 deg * (seed mod 8), alone and with +15 % mismatch (docs/ocean.md:
-    20 of 20 each, no violating step)."""
+    """0.25 m/s along 45 deg * (seed mod 8), alone and with +-15 % mismatch (docs/ocean.md:
+    19, 20 and 18 of 20, no violating step)."""
     successes = violating = 0
     for seed in range(20):
-        psi = math.radians(45.0 * (seed % 8))
-        kw: dict = {"current": 0.25 * np.array([math.cos(psi), math.sin(psi), 0.0])}
-        if f is not None:
-            kw["plant_params"] = VehicleParams.eelume().perturbed(
-                mass=1 + f, added_mass=1 + f, damping=1 - f, thruster_gains=1 - f
-            )
+        kw = _mismatched_current(0.0 if f is None else f, seed)
+        if f is None:
+            del kw["plant_params"]
         rows = _run(kw, 600, seed=seed, **RECOMMENDED_OCEAN)
         successes += bool(rows[-1][2]["is_success"])
         violating += any(info["min_barrier"] < 0.0 for *_, info, _ in rows)
