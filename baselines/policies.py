@@ -60,12 +60,18 @@ an acceleration the plant does not produce and the joints settle past their limi
 (docs/ocean.md, "Mismatch"). With sensor noise the fast residual passes more
 noise into the model."""
 
-UNKNOWN_OCEAN_GAINS = ThesisGains(tightening=0.03)
-"""Gains of :data:`UNKNOWN_OCEAN`: the thesis's with a barrier tightening of 0.03. The
+UNKNOWN_OCEAN_GAINS = ThesisGains(tightening=0.03, weights=(60.0, 60.0, 60.0, 10.0))
+"""Gains of :data:`UNKNOWN_OCEAN`: the thesis's with a barrier tightening of 0.03 and the
+base tasks' CLF slack weight 60 instead of 10 (Table 5.2's base-position weight; the
+base-attitude task takes it too). Both measured (docs/ocean.md, "The recommended
+configuration for an unknown ocean"): in a current the base must be held against a
+steady force, and with weight 10 the lower level lets the base task's slack grow with
+its error, so in some starts the base drifts with the water (0.1 m/s, 3.7 m in a
+minute) until the arm's reach is used up; with 60 it stays within about 0.5 m. The
 rows robust to a 15 % acceleration error do not cover the -15 % plant in a current
 (masses x0.85, thrust and damping x1.15: the input's and the drag's effects off by up to
-1.35); with the 0.01 of :data:`DISTURBANCE_GAINS` one episode of 20 went 0.020 below a
-joint limit (docs/ocean.md, "The recommended configuration for an unknown ocean")."""
+1.35); with the 0.01 of :data:`DISTURBANCE_GAINS` one episode of 20 went below a joint
+limit."""
 
 UNKNOWN_OCEAN: dict[str, Any] = {
     "disturbance": "observer",
@@ -79,11 +85,11 @@ UNKNOWN_OCEAN: dict[str, Any] = {
 """The reference controller's options for an ocean it does not know:
 ``ReferencePolicy(env, "hierarchical", **UNKNOWN_OCEAN)``. The online current and
 thrust-gain estimate, the base attitude held, the rate-aware barrier rows robust to a
-15 % acceleration error and carried to the lower level at their bounds, a 0.03 barrier
-tightening. Measured over 20 seeded Reach episodes per condition (docs/ocean.md): a
-0.25 m/s current from 8 directions, a Gauss-Markov current, +-15 % and +-20 % mismatch
-in that current and +-15 % in still water each 18-20 of 20 with no violating step;
-not for sensor noise (1-3 of 20)."""
+15 % acceleration error and carried to the lower level at their bounds, the base tasks
+weighted 60 and a 0.03 barrier tightening (:data:`UNKNOWN_OCEAN_GAINS`). Measured on
+Reach, inputs mode (docs/ocean.md): 60 seeded episodes of a 0.25 m/s current from 8
+directions, alone and with +-15 % mismatch, and +-15 % in still water: 60 of 60 each,
+no violating step; not for sensor noise."""
 
 
 class ReferencePolicy:

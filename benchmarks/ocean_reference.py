@@ -38,7 +38,7 @@ from aiauv_gym.envs.ocean import DEFAULT_SENSOR_NOISE
 from aiauv_gym.model import VehicleParams
 from aiauv_gym.model.current import GaussMarkovCurrent
 from baselines import ReferencePolicy
-from baselines.policies import MISMATCH_OBSERVER
+from baselines.policies import DISTURBANCE_GAINS, MISMATCH_OBSERVER
 
 ENV = "aiauv_gym/AIAUVReach-v1"
 SPEED = 0.25
@@ -95,7 +95,8 @@ the rate-aware barrier rows (``barrier_rows="rate_aware"``), ``+robust<mu>`` wit
 rows robust to a relative acceleration error mu (``row_uncertainty=mu``), ``+bound`` with
 the barrier rows carried down the hierarchy at their bounds (``carry_barriers="bound"``);
 a mode may also end in
-``+tightening<value>`` (the barriers' tightening, e.g. ``+tightening0.02``)."""
+``+tightening<value>`` (the barriers' tightening, e.g. ``+tightening0.02``), ``+baseweight<value>``
+(the base tasks' weight, the thesis's 10 otherwise)."""
 EXTRAS = ("attitude", "gains", "inertia", "rateaware", "bound")
 
 
@@ -108,7 +109,7 @@ def mode_type(text: str) -> str:
             f"mode must start with none, observer or oracle, got {text!r}"
         )
     for extra in extras:
-        for prefix in ("tightening", "robust"):
+        for prefix in ("tightening", "robust", "baseweight"):
             if extra.startswith(prefix):
                 try:
                     value = float(extra[len(prefix) :])
@@ -118,7 +119,7 @@ def mode_type(text: str) -> str:
                     raise argparse.ArgumentTypeError(f"bad {prefix} in mode {text!r}")
                 if prefix == "robust" and "rateaware" not in extras:
                     raise argparse.ArgumentTypeError(f"+robust needs +rateaware: {text!r}")
-        if extra.startswith(("tightening", "robust")):
+        if extra.startswith(("tightening", "robust", "baseweight")):
             continue
         if extra not in EXTRAS or (
             extra not in ("attitude", "rateaware", "bound") and disturbance != "observer"
@@ -155,11 +156,22 @@ def episode(args: tuple[str, str, int]) -> dict:
     env = gym.make(ENV, **env_kwargs(CONDITIONS[condition], i))
     disturbance, *extras = mode.split("+")
     gains = row_uncertainty = None
+    tightening, weights = None, None
     for extra in extras:
         if extra.startswith("tightening"):
-            gains = ThesisGains(tightening=float(extra[len("tightening") :]))
+            tightening = float(extra[len("tightening") :])
+        if extra.startswith("baseweight"):
+            w = ThesisGains().weights
+            weights = (w[0], w[1], float(extra[len("baseweight") :]), w[3])
         if extra.startswith("robust"):
             row_uncertainty = float(extra[len("robust") :])
+    if tightening is not None or weights is not None:
+        if tightening is None:  # ReferencePolicy's default for this disturbance mode
+            tightening = (ThesisGains() if disturbance == "none" else DISTURBANCE_GAINS).tightening
+        gains = ThesisGains(
+            tightening=tightening,
+            **({} if weights is None else {"weights": weights}),
+        )
     policy = ReferencePolicy(
         env,
         "hierarchical",

@@ -9,13 +9,19 @@ import numpy as np
 import pytest
 
 import aiauv_gym  # noqa: F401
+from aiauv_gym.control import ThesisGains
 from aiauv_gym.control.context import build_context
 from aiauv_gym.control.disturbance import DisturbanceObserver, disturbed_context
 from aiauv_gym.errors import ConfigurationError
 from aiauv_gym.model import AIAUV, VehicleParams
 from aiauv_gym.model.current import GaussMarkovCurrent
 from baselines import ReferencePolicy
-from baselines.policies import DISTURBANCE_GAINS, MISMATCH_OBSERVER, UNKNOWN_OCEAN
+from baselines.policies import (
+    DISTURBANCE_GAINS,
+    MISMATCH_OBSERVER,
+    UNKNOWN_OCEAN,
+    UNKNOWN_OCEAN_GAINS,
+)
 
 ENV = "aiauv_gym/AIAUVReach-v1"
 CONVERGENCE_S = 2.0
@@ -257,25 +263,46 @@ def _mismatched_current(f: float, seed: int) -> dict:
     }
 
 
-def test_unknown_ocean_tightening_keeps_the_joint_limit_under_minus_15_percent():
-    """Seed 13 of the -15 % mismatch in 0.25 m/s (current at 225 deg): with the 0.01
-    tightening the robust rows' uncovered acceleration error (thrust and drag x1.35 of
-    the model's) takes joint 7 below its limit near the end (-0.020, docs/ocean.md);
-    with UNKNOWN_OCEAN's 0.03 no barrier goes below zero (the episode still ends short
-    of the target: the base drifts in this start)."""
+def test_unknown_ocean_gains_keep_the_joint_limit_under_minus_15_percent():
+    """Seed 13 of the -15 % mismatch in 0.25 m/s (current at 225 deg): with the thesis's
+    weights and the 0.01 tightening the base drifts and the robust rows' uncovered
+    acceleration error (thrust and drag x1.35 of the model's) takes joint 7 below its
+    limit near the end (docs/ocean.md); with UNKNOWN_OCEAN's gains (base tasks weighted
+    60, tightening 0.03) no barrier goes below zero and the target is reached."""
     kw = _mismatched_current(-0.15, 13)
     old = _run(kw, 600, seed=13, **{**RECOMMENDED_OCEAN, "gains": DISTURBANCE_GAINS})
     assert min(info["min_barrier"] for *_, info, _ in old) < -0.005
     rows = _run(kw, 600, seed=13, **RECOMMENDED_OCEAN)
-    assert len(rows) == 600
     assert min(info["min_barrier"] for *_, info, _ in rows) >= 0.0
+    assert rows[-1][2]["is_success"]
+
+
+def test_unknown_ocean_base_weight_holds_the_base_in_a_current():
+    """Seed 33, 0.25 m/s at 45 deg, no mismatch (docs/ocean.md, "What the sixty episodes
+    add"): with the base tasks' thesis weight 10 the lower level lets the base drift
+    with the water (about 1 m in 25 s) while the end effector holds the target; with
+    UNKNOWN_OCEAN's 60 it stays within 0.5 m."""
+    psi = math.radians(45.0)
+    vc = 0.25 * np.array([math.cos(psi), math.sin(psi), 0.0])
+    drift = {}
+    for name, gains in (("thesis", ThesisGains(tightening=0.03)), ("preset", UNKNOWN_OCEAN_GAINS)):
+        env = gym.make(ENV, action_mode="inputs", current=vc)
+        policy = ReferencePolicy(env, "hierarchical", **{**UNKNOWN_OCEAN, "gains": gains})
+        obs, _ = env.reset(seed=33)
+        start = env.unwrapped.state[:3].copy()
+        worst = 0.0
+        for _ in range(250):
+            obs, *_ = env.step(policy.predict(obs)[0])
+            worst = max(worst, float(np.linalg.norm(env.unwrapped.state[:3] - start)))
+        drift[name] = worst
+    assert drift["thesis"] > 0.8 and drift["preset"] < 0.5, drift
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("f", [None, 0.15, -0.15])
 def test_recommended_configuration_in_a_current_twenty_episodes(f):
     """0.25 m/s along 45 deg * (seed mod 8), alone and with +-15 % mismatch (docs/ocean.md:
-    19, 20 and 18 of 20, no violating step)."""
+    20 of 20 each, no violating step)."""
     successes = violating = 0
     for seed in range(20):
         kw = _mismatched_current(0.0 if f is None else f, seed)
