@@ -201,5 +201,8 @@ def test_compiled_context_is_the_model_methods_bit_for_bit(current):
         assert np.array_equal(ctx.ee_position, head[:3, 3] + offset * head[:3, 0])
         assert np.array_equal(ctx.ee_rotation, head[:3, :3])
         assert np.array_equal(ctx.ee_jacobian, jac_e)
-        assert np.array_equal(ctx.ee_twist, jac_e @ x[nc:])
+        # summed left to right (vecops.matvec, as the batched projection), not by BLAS
+        twist = np.array([sum(jac_e[r, k] * x[nc + k] for k in range(nc - 1)) for r in range(6)])
+        assert np.array_equal(ctx.ee_twist, twist)
+        assert np.allclose(ctx.ee_twist, jac_e @ x[nc:], rtol=0.0, atol=1e-12)
         assert np.array_equal(ctx.ee_bias_acc, _ee_from_head(acc[-1], offset))
