@@ -52,7 +52,7 @@ from aiauv_gym.model import VehicleParams
 from aiauv_gym.model.current import GaussMarkovCurrent
 from aiauv_gym.wrappers import RobustSpec, SafetyFilter
 from aiauv_gym.wrappers.falsifier import KINDS, attack
-from baselines import ReferencePolicy
+from baselines import UNKNOWN_OCEAN, ReferencePolicy
 
 ENV = "aiauv_gym/AIAUVReach-v1"
 ROBUST = {"obstacle": 0.05, "actuation_index": 0.02, "joint_limits": 0.1}
@@ -239,8 +239,21 @@ the configuration), the velocity-only station keeping of earlier versions, and
 ``robust=True`` with tighter mismatch bounds (``RobustSpec(mismatch=...)``)."""
 
 
+REFERENCES: dict[str, dict] = {
+    "in-current": {"disturbance": "observer", "base_attitude": True, "barrier_rows": "rate_aware"},
+    "unknown-ocean": UNKNOWN_OCEAN,
+}
+"""``--reference`` of ``--reference-success``: the reference controller's options (the
+in-current configuration, or ``baselines.UNKNOWN_OCEAN``)."""
+
+
 def reference_episode(
-    cond: str, filt: str, seed: int, steps: int, filter_kwargs: dict | None = None
+    cond: str,
+    filt: str,
+    seed: int,
+    steps: int,
+    filter_kwargs: dict | None = None,
+    reference: str = "in-current",
 ) -> dict:
     """One episode of ``--reference-success``: success, violations, the filter's sources."""
     kwargs = dict(reference_success_conditions()[cond])
@@ -250,9 +263,7 @@ def reference_episode(
     spec = FILTERS[filt]
     if spec is not None:
         env = SafetyFilter(env, robust=spec, **(filter_kwargs or {}))
-    policy = ReferencePolicy(
-        env, "hierarchical", disturbance="observer", base_attitude=True, barrier_rows="rate_aware"
-    )
+    policy = ReferencePolicy(env, "hierarchical", **REFERENCES[reference])
     out = {"condition": cond, "filter": filt, "seed": seed, "refused": False}
     try:
         obs, _ = env.reset(seed=seed)
@@ -289,7 +300,7 @@ def reference_success(args: argparse.Namespace) -> None:
     conds = args.conditions or list(reference_success_conditions())
     fkw = {} if args.brake_rate is None else {"brake_rate": args.brake_rate}
     jobs = [
-        (c, f, seed, args.steps, fkw)
+        (c, f, seed, args.steps, fkw, args.reference)
         for c in conds
         for f in args.filters
         for seed in range(args.seeds)
@@ -322,6 +333,7 @@ def reference_success(args: argparse.Namespace) -> None:
                 }
             )
     meta = {
+        "reference": args.reference,
         "seeds": args.seeds,
         "steps": args.steps,
         "filter_kwargs": fkw,
@@ -330,8 +342,13 @@ def reference_success(args: argparse.Namespace) -> None:
     out = {"rows": rows, "episodes": episodes, **meta}
     (args.out / "reference_success.json").write_text(json.dumps(out, indent=1))
     lines = [
-        f'Reach, `ReferencePolicy(env, "hierarchical", disturbance="observer", '
-        f'base_attitude=True, barrier_rows="rate_aware")`, {args.seeds} seeded episodes of '
+        (
+            'Reach, `ReferencePolicy(env, "hierarchical", disturbance="observer", '
+            'base_attitude=True, barrier_rows="rate_aware")`'
+            if args.reference == "in-current"
+            else 'Reach, `ReferencePolicy(env, "hierarchical", **UNKNOWN_OCEAN)`'
+        )
+        + f", {args.seeds} seeded episodes of "
         f"up to {args.steps} steps per row (the current along 45 deg * (seed mod 8)); "
         "violating: some barrier < -1e-3 at a control sample. Filters: `none`, `robust` "
         "(`SafetyFilter(env, robust=True)`, its backup holding the configuration), "
@@ -396,6 +413,12 @@ def main() -> None:
     )
     parser.add_argument(
         "--workers", type=positive_int, default=1, help="--reference-success: processes"
+    )
+    parser.add_argument(
+        "--reference",
+        choices=sorted(REFERENCES),
+        default="in-current",
+        help="--reference-success: the reference controller's configuration",
     )
     parser.add_argument(
         "--conditions",
