@@ -202,25 +202,32 @@ def test_barrier_rows_carried_at_their_bounds_hold_the_base_in_a_current():
     water; carried at their bounds it stays within a few decimetres."""
     drift = {}
     for carry in ("value", "bound"):
-        env = gym.make(ENV, action_mode="inputs", current=(0.25, 0.0, 0.0))
-        policy = ReferencePolicy(
-            env,
-            "hierarchical",
+        drift[carry] = _base_drift(
+            {"current": (0.25, 0.0, 0.0)},
+            8,
+            200,
             disturbance="observer",
             base_attitude=True,
             barrier_rows="rate_aware",
             carry_barriers=carry,
         )
-        obs, _ = env.reset(seed=8)
-        start = env.unwrapped.state[:3].copy()
-        worst = 0.0
-        for _ in range(200):
-            obs, *_ = env.step(policy.predict(obs)[0])
-            worst = max(worst, float(np.linalg.norm(env.unwrapped.state[:3] - start)))
-        drift[carry] = worst
     assert drift["value"] > 1.0 and drift["bound"] < 0.5, drift
+    env = gym.make(ENV, action_mode="inputs")
     with pytest.raises(ConfigurationError, match="carry_barriers"):
         ReferencePolicy(env, "hierarchical", carry_barriers="values")
+
+
+def _base_drift(env_kwargs: dict, seed: int, steps: int, **policy_kwargs) -> float:
+    """Largest distance [m] of the base from its start over ``steps`` reference steps."""
+    env = gym.make(ENV, action_mode="inputs", **env_kwargs)
+    policy = ReferencePolicy(env, "hierarchical", **policy_kwargs)
+    obs, _ = env.reset(seed=seed)
+    start = env.unwrapped.state[:3].copy()
+    worst = 0.0
+    for _ in range(steps):
+        obs, *_ = env.step(policy.predict(obs)[0])
+        worst = max(worst, float(np.linalg.norm(env.unwrapped.state[:3] - start)))
+    return worst
 
 
 @pytest.mark.slow
@@ -286,15 +293,7 @@ def test_unknown_ocean_base_weight_holds_the_base_in_a_current():
     vc = 0.25 * np.array([math.cos(psi), math.sin(psi), 0.0])
     drift = {}
     for name, gains in (("thesis", ThesisGains(tightening=0.03)), ("preset", UNKNOWN_OCEAN_GAINS)):
-        env = gym.make(ENV, action_mode="inputs", current=vc)
-        policy = ReferencePolicy(env, "hierarchical", **{**UNKNOWN_OCEAN, "gains": gains})
-        obs, _ = env.reset(seed=33)
-        start = env.unwrapped.state[:3].copy()
-        worst = 0.0
-        for _ in range(250):
-            obs, *_ = env.step(policy.predict(obs)[0])
-            worst = max(worst, float(np.linalg.norm(env.unwrapped.state[:3] - start)))
-        drift[name] = worst
+        drift[name] = _base_drift({"current": vc}, 33, 250, **{**UNKNOWN_OCEAN, "gains": gains})
     assert drift["thesis"] > 0.8 and drift["preset"] < 0.5, drift
 
 
