@@ -291,6 +291,15 @@ class VectorSafetyFilter(VectorWrapper):
         self.projection_paths = {"compiled": 0, "compiled_infeasible": 0, "single_filter": 0}
         if not self.batched_projection:
             return
+        # the actuation-index and joint-limit bounds (tightening folded in): the same for
+        # every vehicle, from the first one's barriers; a vehicle whose differ takes the
+        # single filter's projection
+        plan = ra._compiled_plan(first.filter_barriers())
+        if plan is None:
+            self.batched_projection = False
+            return
+        self._qp_sigma_min = float(plan[2])
+        self._qp_limits = np.array(plan[3], dtype=np.float64)
         n, m = self.num_envs, first.m
         rows = self._k + 1 + 2 * model.n_joints
         self._qp_ws = Workspaces(n, m, rows)
@@ -302,8 +311,6 @@ class VectorSafetyFilter(VectorWrapper):
         self._qp_centers = np.zeros((n, self._k, 3))
         self._qp_clearances = np.zeros((n, self._k))
         self._qp_key: list[Any] = [None] * n
-        self._qp_sigma_min = 0.0
-        self._qp_limits = np.zeros((model.n_joints, 2))
         self._qp_consts = (
             float(ra.eps), float(ra.dt), *ra.poles, np.ascontiguousarray(first.W),
             np.ascontiguousarray(-2.0 * first.W), float(first.plant.u_max),
@@ -319,12 +326,11 @@ class VectorSafetyFilter(VectorWrapper):
             return False
         centers, clearances, sigma_min, limits = plan
         if self._qp_key[e] is not barriers:
-            if centers.shape[0] != self._k:
-                return False
-            first = self._qp_key.count(None) == len(self._qp_key)
-            if first:
-                self._qp_sigma_min, self._qp_limits[:] = float(sigma_min), limits
-            elif sigma_min != self._qp_sigma_min or limits.tobytes() != self._qp_limits.tobytes():
+            if (
+                centers.shape[0] != self._k
+                or sigma_min != self._qp_sigma_min
+                or limits.tobytes() != self._qp_limits.tobytes()
+            ):
                 return False
             self._qp_centers[e] = centers
             self._qp_clearances[e] = clearances
