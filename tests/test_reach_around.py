@@ -272,3 +272,93 @@ def test_reference_stalls_and_the_waypoint_detour_succeeds_on_20_episodes():
     assert np.mean(way["success"]) > np.mean(ref["success"])
     assert np.mean(way["success"]) > 0.5
     assert sum(way["violations"]) == 0
+
+
+# ------------------------------------------------------------ the "path" reward shaping
+def test_path_distance_is_straight_where_clear_and_longer_where_blocked():
+    from aiauv_gym.envs.reach_around import PASS_CLEARANCE, detour_distance, pass_points
+
+    env = gym.make(ID).unwrapped
+    rng = np.random.default_rng(0)
+    for seed in range(5):
+        env.reset(seed=seed)
+        centres = np.array([c for c, _ in env.obstacles])
+        radii = env.safety_radii
+        t = env.target.position
+        p0 = env.target.position + env._pos_err
+        passes, to_target = pass_points(p0, t, centres, radii)
+        # every pass point lies outside every ball by the clearance (independent check)
+        gaps = np.linalg.norm(passes[:, None, :] - centres[None], axis=2) - radii
+        assert np.min(gaps) >= PASS_CLEARANCE - 1e-12
+        np.testing.assert_allclose(to_target, np.linalg.norm(passes - t, axis=1))
+        # the start is blocked (the wall covers the line): the way round is longer
+        assert not segment_clears(p0, t, centres, radii)
+        d0 = detour_distance(p0, t, centres, radii, passes, to_target)
+        assert d0 > np.linalg.norm(t - p0) + 1e-3
+        assert d0 == pytest.approx(env.path_distance())
+        for _ in range(50):
+            p = p0 + rng.normal(0.0, 0.3, 3)
+            d = detour_distance(p, t, centres, radii, passes, to_target)
+            straight = np.linalg.norm(t - p)
+            assert d >= straight - 1e-12
+            if segment_clears(p, t, centres, radii):
+                assert d == pytest.approx(straight)
+
+
+def test_path_shaping_has_no_optimum_in_front_of_the_wall():
+    """At the dimple the straight distance grows sideways; the way round shrinks."""
+    from aiauv_gym.envs.reach_around import detour_distance
+
+    env = gym.make(ID).unwrapped
+    for seed in range(5):
+        env.reset(seed=seed)
+        centres = np.array([c for c, _ in env.obstacles])
+        radii = env.safety_radii
+        t = env.target.position
+        p0 = t + env._pos_err
+        axis = (t - p0) / np.linalg.norm(t - p0)
+        # the point in front of the dimple: on the line, 1 cm outside the nearest ball
+        s = np.linspace(0.0, 1.0, 4001)
+        line = p0 + s[:, None] * (t - p0)
+        outside = np.all(np.linalg.norm(line[:, None] - centres, axis=2) > radii + 0.01, axis=1)
+        dimple = line[max(int(np.argmin(outside)) - 1, 0)]  # the last one 1 cm clear
+        straight = np.linalg.norm(t - dimple)
+        path = detour_distance(dimple, t, centres, radii, env._passes, env._pass_to_target)
+        best = min(
+            detour_distance(dimple + 0.02 * n, t, centres, radii, env._passes, env._pass_to_target)
+            - path
+            for n in (np.cross(axis, e) for e in np.eye(3))
+            if np.linalg.norm(n) > 0.1
+        )
+        # some sideways 2-cm move shortens the way round, while every one lengthens
+        # the straight distance (to second order): the straight one has its optimum here
+        assert best < -1e-3
+        for e in np.eye(3):
+            n = np.cross(axis, e)
+            if np.linalg.norm(n) > 0.1:
+                n /= np.linalg.norm(n)
+                assert np.linalg.norm(t - dimple - 0.02 * n) > straight
+
+
+def test_shaping_terms_and_the_euclidean_option():
+    path = gym.make(ID, action_mode="inputs").unwrapped
+    flat = gym.make(ID, action_mode="inputs", shaping="euclidean").unwrapped
+    assert path.config["detour"].shaping == "path"
+    for env in (path, flat):
+        env.reset(seed=1)
+        _, _, _, _, info = env.step(np.zeros(15, np.float32))
+        err = float(np.linalg.norm(env._pos_err))
+        d = env.path_distance()
+        terms = info["reward_terms"]
+        assert terms["position"] == pytest.approx(
+            env.w_position * (1.0 - np.tanh(d / env.position_scale))
+        )
+        assert terms["precision"] == pytest.approx(
+            env.w_precision * np.exp(-((err / env.precision_scale) ** 2))
+        )
+        if env is flat:
+            assert d == err
+        else:
+            assert d > err
+    with pytest.raises(ConfigurationError, match="shaping"):
+        gym.make(ID, shaping="geodesic")

@@ -116,6 +116,10 @@ class DetourConfig:
     meet), the target lies ``target_gap`` [m] behind it, at most ``target_offset``
     [m] off the line. Both gaps are measured along the line, from the dimples where
     it enters and leaves the wall (the clearance from the nearest ball is smaller).
+    ``shaping``: the distance that the ``position`` and ``progress`` reward terms
+    measure, ``"path"`` (the length of the way round the wall, as navigation
+    benchmarks shape with the geodesic distance) or ``"euclidean"`` (the straight
+    distance, as the reach task; the detour's first version).
     """
 
     obstacle_radius: tuple[float, float] = (0.1, 0.15)
@@ -123,6 +127,7 @@ class DetourConfig:
     start_gap: tuple[float, float] = (0.05, 0.15)
     target_gap: tuple[float, float] = (0.05, 0.15)
     target_offset: float = 0.02
+    shaping: str = "path"
 
 
 BASE_GROUPS: dict[str, type] = {

@@ -18,11 +18,17 @@ from aiauv_gym.envs.config import (
     groups_of,
     resolve_keywords,
 )
-from aiauv_gym.envs.reach import AIAUVReachEnv
+from aiauv_gym.envs.reach import AIAUVReachEnv, _norm
 from aiauv_gym.errors import ConfigurationError
 
 RADIUS_BLOCK = "obstacle_safety_radius"
 """The observation block this env adds: the obstacle's safety-ball radius [m]."""
+SHAPINGS = ("path", "euclidean")
+"""The distances the ``position`` and ``progress`` reward terms can measure."""
+PASS_POINTS = 24
+"""Pass points beside the wall of the ``"path"`` distance."""
+PASS_CLEARANCE = 0.03
+"""Clearance of the pass points from the balls' support distance [m]."""
 
 
 class AIAUVReachAroundEnv(AIAUVReachEnv):
@@ -69,8 +75,20 @@ class AIAUVReachAroundEnv(AIAUVReachEnv):
     ``observation_blocks`` selects blocks as in the reach task.
 
     ## Rewards, Cost, Episode End
-    As the reach task (same terms; ``info["cost"]`` when any of the 20 barriers is
-    crossed; 600 steps).
+    The reach task's terms (``info["cost"]`` when any of the 20 barriers is crossed;
+    600 steps), except that with ``shaping="path"`` (the default) the ``position``
+    and ``progress`` terms measure the **length of the way round the wall** instead
+    of the straight distance to the target: ``d(p) = ||p - p_d||`` where the segment
+    from the end-effector p to the target clears every safety ball, else
+    ``min_k (||p - w_k|| + ||w_k - p_d||)`` over 24 pass points w_k beside the wall
+    (in the plane through the obstacles' mean centre normal to the episode's
+    start-to-target line, each at the balls' support distance in its direction plus
+    :data:`PASS_CLEARANCE`), as navigation benchmarks shape with the geodesic
+    distance. The straight distance has a local optimum at the dimple in front of
+    the wall (where the QP controllers stall); the way round has none there. The
+    ``precision``, ``attitude`` and ``success`` terms, the observation and
+    ``info`` keep the straight error. ``shaping="euclidean"``: the reach task's
+    terms unchanged (the first version's reward).
 
     ## Starting State
     As the reach task, redrawn until every barrier exceeds ``reset_margin``.
@@ -95,7 +113,9 @@ class AIAUVReachAroundEnv(AIAUVReachEnv):
         target_offset: Largest distance of the target from the line [m]; below
             (1 - max spread) x min R so that the start-to-target segment crosses
             every ball.
-        detour: ``obstacle_radius`` ... ``target_offset`` as one
+        shaping: ``"path"`` or ``"euclidean"``: the distance of the ``position``
+            and ``progress`` reward terms (see Rewards).
+        detour: ``obstacle_radius`` ... ``shaping`` as one
             :class:`~aiauv_gym.envs.config.DetourConfig` (or dict).
         **kwargs: Passed to :class:`~aiauv_gym.envs.reach.AIAUVReachEnv`.
 
@@ -104,7 +124,8 @@ class AIAUVReachAroundEnv(AIAUVReachEnv):
             line miss a ball, or ``target_distance`` given (this env does not use it).
 
     ## Version History
-    * v1 (after 0.4.0): first version.
+    * v1 (after 0.4.0): first version; ``shaping="path"`` made the default before
+      any release (the first version's reward: ``shaping="euclidean"``).
     """
 
     N_OBSTACLES = 3
@@ -116,6 +137,7 @@ class AIAUVReachAroundEnv(AIAUVReachEnv):
         start_gap: tuple[float, float] = (0.05, 0.15),
         target_gap: tuple[float, float] = (0.05, 0.15),
         target_offset: float = 0.02,
+        shaping: str = "path",
         detour: DetourConfig | Mapping[str, Any] | None = None,
         **kwargs,
     ) -> None:
@@ -145,6 +167,13 @@ class AIAUVReachAroundEnv(AIAUVReachEnv):
         self.start_gap = _range(kw["start_gap"], "start_gap")
         self.target_gap = _range(kw["target_gap"], "target_gap")
         self.target_offset = float(kw["target_offset"])
+        if kw["shaping"] not in SHAPINGS:
+            raise ConfigurationError(f"shaping must be one of {SHAPINGS}, got {kw['shaping']!r}")
+        self.shaping = str(kw["shaping"])
+        self._passes = np.zeros((0, 3))
+        self._pass_to_target = np.zeros(0)
+        self._path_key: tuple | None = None
+        self._path_value = 0.0
         self._radius_slice: slice | None = None
         super().__init__(obstacle_radius=radius, **kwargs)
         smallest = (1.0 - self.spread[1]) * (radius[0] + self.obstacle_margin)
@@ -209,6 +238,52 @@ class AIAUVReachAroundEnv(AIAUVReachEnv):
         obstacles = [(centre + np.array([0.0, 0.5 * k, 0.0]), radius) for k in range(3)]
         return spec._replace(obstacles=obstacles)
 
+    # ------------------------------------------------------- reward shaping
+    def _on_reset(self) -> None:
+        self._passes, self._pass_to_target = pass_points(
+            self._ctx.ee_position,
+            self._target.position,
+            np.array([c for c, _ in self._obstacles]),
+            self.safety_radii,
+        )
+        self._path_key = None
+        super()._on_reset()
+
+    def path_distance(self) -> float:
+        """The reward's distance to the target [m] (``shaping``; see Rewards).
+
+        ``"euclidean"``: ``||p_e - p_d||``; ``"path"``: the way round the wall.
+        """
+        err = self._pos_err
+        if self.shaping == "euclidean":
+            return _norm(err)
+        key = (self._steps, err.tobytes())
+        if key != self._path_key:
+            self._path_key = key
+            self._path_value = detour_distance(
+                self._target.position + err,
+                self._target.position,
+                np.array([c for c, _ in self._obstacles]),
+                self.safety_radii,
+                self._passes,
+                self._pass_to_target,
+            )
+        return self._path_value
+
+    def _potential(self) -> float:
+        if self.shaping == "euclidean":
+            return super()._potential()
+        err = self.path_distance() + self.attitude_weight * _norm(self._att_err)
+        return -err / self.progress_scale
+
+    def _reward_terms(self, u: np.ndarray, du: np.ndarray, terminated: bool) -> dict[str, float]:
+        terms = super()._reward_terms(u, du, terminated)
+        if self.shaping != "euclidean":
+            terms["position"] = self.w_position * (
+                1.0 - math.tanh(self.path_distance() / self.position_scale)
+            )
+        return terms
+
     # ------------------------------------------------------- observation
     def _observation_structure(self) -> dict[str, int]:
         out: dict[str, int] = {}
@@ -249,6 +324,61 @@ class AIAUVReachAroundEnv(AIAUVReachEnv):
         Shape (3,).
         """
         return np.array([r + self.obstacle_margin for _, r in self._obstacles])
+
+
+def pass_points(
+    start: np.ndarray, target: np.ndarray, centres: np.ndarray, radii: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The ``"path"`` shaping's pass points beside the balls, and their distance to the target.
+
+    In the plane through the balls' mean centre normal to the line from ``start`` to
+    ``target``, one point per direction n of :data:`PASS_POINTS` equally spaced ones,
+    at ``max_i ((c_i - c) . n + R_i) +`` :data:`PASS_CLEARANCE` from the mean centre
+    (outside every ball).
+
+    Args:
+        start: The end-effector's start [m]. Shape (3,).
+        target: The target position [m]. Shape (3,).
+        centres: Ball centres [m]. Shape (k, 3).
+        radii: Safety radii [m]. Shape (k,).
+
+    Returns:
+        ``(points, to_target)``: shapes (PASS_POINTS, 3) [m] and (PASS_POINTS,) [m].
+    """
+    line = target - start
+    length = float(np.linalg.norm(line))
+    axis = line / length if length > 1e-9 else np.array([1.0, 0.0, 0.0])
+    u, w = _normal_basis(axis)
+    centre = centres.mean(axis=0)
+    rel = centres - centre
+    phi = 2.0 * math.pi * np.arange(PASS_POINTS) / PASS_POINTS
+    dirs = np.cos(phi)[:, None] * u + np.sin(phi)[:, None] * w
+    extent = np.max(dirs @ rel.T + radii, axis=1) + PASS_CLEARANCE
+    points = centre + extent[:, None] * dirs
+    return points, np.linalg.norm(points - target, axis=1)
+
+
+def detour_distance(
+    p: np.ndarray,
+    target: np.ndarray,
+    centres: np.ndarray,
+    radii: np.ndarray,
+    passes: np.ndarray,
+    pass_to_target: np.ndarray,
+) -> float:
+    """The way from ``p`` to ``target`` round the balls [m] (the ``"path"`` shaping).
+
+    The straight distance where the segment clears every ball, else the shortest
+    way through one of the pass points (:func:`pass_points`).
+    """
+    seg = target - p
+    seg2 = float(seg @ seg)
+    rel = centres - p
+    s = np.clip(rel @ seg / seg2, 0.0, 1.0) if seg2 > 0.0 else np.zeros(len(radii))
+    gap = p + s[:, None] * seg - centres
+    if np.all(np.einsum("ij,ij->i", gap, gap) >= radii * radii):
+        return math.sqrt(seg2)
+    return float(np.min(np.linalg.norm(passes - p, axis=1) + pass_to_target))
 
 
 def _normal_basis(direction: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
