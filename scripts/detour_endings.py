@@ -8,7 +8,10 @@ episode, records where the end effector ends up relative to the wall: its coordi
 along the start-to-target line measured from the wall's plane (negative: in front of
 the wall, where the CLF-CBF QP stalls; positive: past it), its distance from that
 line, and the final distance to the target. Prints a markdown summary and, with
-``--json``, saves the per-episode numbers.
+``--json``, saves the per-episode numbers; ``--from-json A.json B.json ...`` prints
+the table of saved runs together (their episodes pooled) without running anything:
+
+    python scripts/detour_endings.py --from-json docs/data/training/round7/*.endings.json
 """
 
 from __future__ import annotations
@@ -90,11 +93,32 @@ def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(
         description=__doc__.splitlines()[0], formatter_class=DefaultsHelpFormatter
     )
-    p.add_argument("run", type=Path, help="a train.py output folder (summary.json, model.zip)")
+    p.add_argument(
+        "run", type=Path, nargs="?", help="a train.py output folder (summary.json, model.zip)"
+    )
+    p.add_argument(
+        "--from-json",
+        type=Path,
+        nargs="+",
+        help="instead of a run: saved per-episode files (--json) to pool into one table",
+    )
     p.add_argument("--episodes", type=positive_int, default=20, help="episodes")
     p.add_argument("--seed", type=int, default=100000, help="first episode seed")
     p.add_argument("--json", type=Path, help="save the per-episode numbers here")
     args = p.parse_args(argv)
+    if args.from_json:
+        if args.run is not None:
+            p.error("give a run or --from-json, not both")
+        pooled: dict[str, list[float]] = {}
+        for path in args.from_json:
+            if not path.is_file():
+                p.error(f"{path}: no such file")
+            for key, values in json.loads(path.read_text()).items():
+                pooled.setdefault(key, []).extend(values)
+        print(table(pooled))
+        return
+    if args.run is None:
+        p.error("give a run folder (or --from-json)")
     if not (args.run / "summary.json").is_file():
         p.error(f"{args.run} has no summary.json (not a train.py run folder)")
     res = endings(args.run, list(range(args.seed, args.seed + args.episodes)))

@@ -362,3 +362,32 @@ def test_shaping_terms_and_the_euclidean_option():
             assert d > err
     with pytest.raises(ConfigurationError, match="shaping"):
         gym.make(ID, shaping="geodesic")
+
+
+def test_detour_endings_pools_saved_runs(tmp_path):
+    script = ROOT / "scripts" / "detour_endings.py"
+    a = {"success": [1.0, 0.0], "error": [0.03, 0.3], "along": [0.2, -0.1], "off": [0.01, 0.0]}
+    b = {"success": [0.0], "error": [0.1], "along": [0.15], "off": [0.08]}
+    files = []
+    for name, res in (("a", a), ("b", b)):
+        path = tmp_path / f"{name}.json"
+        path.write_text(__import__("json").dumps(res))
+        files.append(str(path))
+    out = subprocess.run(
+        [sys.executable, str(script), "--from-json", *files],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    rows = {line.split("|")[1].strip(): line.split("|")[2].strip() for line in out.splitlines()[2:]}
+    assert rows == {
+        "reached the target": "1",
+        "past the wall, not at the target": "1",
+        "in front of the wall": "1",
+    }
+    bad = subprocess.run(
+        [sys.executable, str(script), str(tmp_path), "--from-json", *files],
+        capture_output=True,
+        text=True,
+    )
+    assert bad.returncode == 2 and "not both" in bad.stderr
