@@ -32,28 +32,8 @@ from typing import Any
 import numpy as np
 
 from aiauv_gym.envs.base import attitude_error
+from aiauv_gym.envs.reach_around import segment_clears
 from aiauv_gym.errors import ConfigurationError
-
-
-def segment_clears(
-    start: np.ndarray, end: np.ndarray, centres: np.ndarray, radii: np.ndarray
-) -> bool:
-    """Whether the segment ``start`` -> ``end`` stays outside every ball.
-
-    Args:
-        start: Segment start [m]. Shape (3,).
-        end: Segment end [m]. Shape (3,).
-        centres: Ball centres [m]. Shape (k, 3).
-        radii: Ball radii [m]. Shape (k,).
-    """
-    seg = end - start
-    seg2 = float(seg @ seg)
-    for c, r in zip(centres, radii, strict=True):
-        s = 0.0 if seg2 == 0.0 else min(1.0, max(0.0, float((c - start) @ seg) / seg2))
-        gap = start + s * seg - c
-        if float(gap @ gap) < r * r:
-            return False
-    return True
 
 
 class DetourWaypointPolicy:

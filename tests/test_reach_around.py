@@ -1,5 +1,6 @@
 """The detour task AIAUVReachAround-v1: registration, spaces, geometry, draws, baselines."""
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -371,7 +372,7 @@ def test_detour_endings_pools_saved_runs(tmp_path):
     files = []
     for name, res in (("a", a), ("b", b)):
         path = tmp_path / f"{name}.json"
-        path.write_text(__import__("json").dumps(res))
+        path.write_text(json.dumps(res))
         files.append(str(path))
     out = subprocess.run(
         [sys.executable, str(script), "--from-json", *files],

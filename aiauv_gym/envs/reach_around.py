@@ -172,8 +172,8 @@ class AIAUVReachAroundEnv(AIAUVReachEnv):
         self.shaping = str(kw["shaping"])
         self._passes = np.zeros((0, 3))
         self._pass_to_target = np.zeros(0)
-        self._path_key: tuple | None = None
-        self._path_value = 0.0
+        self._centres = np.zeros((0, 3))
+        self._radii = np.zeros(0)
         self._radius_slice: slice | None = None
         super().__init__(obstacle_radius=radius, **kwargs)
         smallest = (1.0 - self.spread[1]) * (radius[0] + self.obstacle_margin)
@@ -240,13 +240,11 @@ class AIAUVReachAroundEnv(AIAUVReachEnv):
 
     # ------------------------------------------------------- reward shaping
     def _on_reset(self) -> None:
+        self._centres = np.array([c for c, _ in self._obstacles])
+        self._radii = self.safety_radii
         self._passes, self._pass_to_target = pass_points(
-            self._ctx.ee_position,
-            self._target.position,
-            np.array([c for c, _ in self._obstacles]),
-            self.safety_radii,
+            self._ctx.ee_position, self._target.position, self._centres, self._radii
         )
-        self._path_key = None
         super()._on_reset()
 
     def path_distance(self) -> float:
@@ -257,18 +255,10 @@ class AIAUVReachAroundEnv(AIAUVReachEnv):
         err = self._pos_err
         if self.shaping == "euclidean":
             return _norm(err)
-        key = (self._steps, err.tobytes())
-        if key != self._path_key:
-            self._path_key = key
-            self._path_value = detour_distance(
-                self._target.position + err,
-                self._target.position,
-                np.array([c for c, _ in self._obstacles]),
-                self.safety_radii,
-                self._passes,
-                self._pass_to_target,
-            )
-        return self._path_value
+        target = self._target.position
+        return detour_distance(
+            target + err, target, self._centres, self._radii, self._passes, self._pass_to_target
+        )
 
     def _potential(self) -> float:
         if self.shaping == "euclidean":
@@ -368,17 +358,34 @@ def detour_distance(
 ) -> float:
     """The way from ``p`` to ``target`` round the balls [m] (the ``"path"`` shaping).
 
-    The straight distance where the segment clears every ball, else the shortest
-    way through one of the pass points (:func:`pass_points`).
+    The straight distance where the segment clears every ball
+    (:func:`segment_clears`), else the shortest way through one of the pass points
+    (:func:`pass_points`).
     """
-    seg = target - p
-    seg2 = float(seg @ seg)
-    rel = centres - p
-    s = np.clip(rel @ seg / seg2, 0.0, 1.0) if seg2 > 0.0 else np.zeros(len(radii))
-    gap = p + s[:, None] * seg - centres
-    if np.all(np.einsum("ij,ij->i", gap, gap) >= radii * radii):
-        return math.sqrt(seg2)
+    if segment_clears(p, target, centres, radii):
+        return _norm(target - p)
     return float(np.min(np.linalg.norm(passes - p, axis=1) + pass_to_target))
+
+
+def segment_clears(
+    start: np.ndarray, end: np.ndarray, centres: np.ndarray, radii: np.ndarray
+) -> bool:
+    """Whether the segment ``start`` -> ``end`` stays outside every ball.
+
+    Args:
+        start: Segment start [m]. Shape (3,).
+        end: Segment end [m]. Shape (3,).
+        centres: Ball centres [m]. Shape (k, 3).
+        radii: Ball radii [m]. Shape (k,).
+    """
+    seg = end - start
+    seg2 = float(seg @ seg)
+    for c, r in zip(centres, radii, strict=True):
+        s = 0.0 if seg2 == 0.0 else min(1.0, max(0.0, float((c - start) @ seg) / seg2))
+        gap = start + s * seg - c
+        if float(gap @ gap) < r * r:
+            return False
+    return True
 
 
 def _normal_basis(direction: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
