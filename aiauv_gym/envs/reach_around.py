@@ -174,6 +174,10 @@ class AIAUVReachAroundEnv(AIAUVReachEnv):
         self._pass_to_target = np.zeros(0)
         self._centres = np.zeros((0, 3))
         self._radii = np.zeros(0)
+        # the path distance of the position error array it was computed for (the env
+        # replaces that array at every state update, never writes into it)
+        self._path_of: np.ndarray | None = None
+        self._path = 0.0
         self._radius_slice: slice | None = None
         super().__init__(obstacle_radius=radius, **kwargs)
         smallest = (1.0 - self.spread[1]) * (radius[0] + self.obstacle_margin)
@@ -245,6 +249,7 @@ class AIAUVReachAroundEnv(AIAUVReachEnv):
         self._passes, self._pass_to_target = pass_points(
             self._ctx.ee_position, self._target.position, self._centres, self._radii
         )
+        self._path_of = None
         super()._on_reset()
 
     def path_distance(self) -> float:
@@ -255,10 +260,13 @@ class AIAUVReachAroundEnv(AIAUVReachEnv):
         err = self._pos_err
         if self.shaping == "euclidean":
             return _norm(err)
-        target = self._target.position
-        return detour_distance(
-            target + err, target, self._centres, self._radii, self._passes, self._pass_to_target
-        )
+        if err is not self._path_of:  # once per state: the position and progress terms
+            target = self._target.position
+            self._path = detour_distance(
+                target + err, target, self._centres, self._radii, self._passes, self._pass_to_target
+            )
+            self._path_of = err
+        return self._path
 
     def _potential(self) -> float:
         if self.shaping == "euclidean":
