@@ -116,6 +116,7 @@ BENCHMARK_BAD_ARGS = {
     "bench_qp_compiled.py": ["--steps", "0"],
     "robust_noise_margins.py": ["--starts", "0"],
     "robust_ab.py": ["--seeds", "0"],
+    "bench_detour_shaping.py": ["--steps", "0"],
 }
 
 
