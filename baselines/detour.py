@@ -239,3 +239,36 @@ def measure(
     out["wall_s"] = time.perf_counter() - t0
     env.close()
     return out
+
+
+class WallFrame:
+    """Where the end effector is relative to an episode's wall, along and off its line.
+
+    Taken at the episode's start (call right after ``reset``): the unit vector u from
+    the start end-effector position to the target, and the wall's plane normal to it
+    through the obstacle centres' mean (they lie within millimetres of it: the target
+    is at most ``target_offset`` off the wall's own line). :meth:`where` gives the end
+    effector's coordinate along u measured from that plane [m] (negative: in front
+    of the wall, where the CLF-CBF QP stalls; positive: past it) and its distance
+    from the start-to-target line [m].
+    """
+
+    def __init__(self, env: Any) -> None:
+        self.base = env.unwrapped
+        self.start = self.end_effector()
+        self.target = np.asarray(self.base.target.position, dtype=float).copy()
+        centres = np.array([c for c, _ in self.base.obstacles], dtype=float)
+        self.axis = (self.target - self.start) / np.linalg.norm(self.target - self.start)
+        self.wall = float(np.mean(centres @ self.axis))
+
+    def end_effector(self) -> np.ndarray:
+        """The end effector's position now, world frame [m]."""
+        base = self.base
+        return base.model.end_effector_pose(base.state[: base.model.n_config])[:3, 3].copy()
+
+    def where(self) -> tuple[float, float]:
+        """(along the line from the wall [m], off the line [m]) of the end effector now."""
+        p = self.end_effector()
+        rel = p - self.start
+        along = float(p @ self.axis) - self.wall
+        return along, float(np.linalg.norm(rel - (rel @ self.axis) * self.axis))

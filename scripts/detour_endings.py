@@ -23,38 +23,28 @@ from pathlib import Path
 import numpy as np
 
 from aiauv_gym.cli_types import DefaultsHelpFormatter, positive_int
+from baselines.detour import WallFrame
 from baselines.rollouts import build_env, load_run
-
-
-def _ee(base) -> np.ndarray:
-    """The end effector's position in the world frame [m]."""
-    return base.model.end_effector_pose(base.state[: base.model.n_config])[:3, 3].copy()
 
 
 def endings(run: Path, seeds: list[int]) -> dict[str, list[float]]:
     """Per episode: success, final error [m], along-line and off-line position [m]."""
     model, vecnorm, summary = load_run(run)
     env = build_env(summary["env_id"], summary["env_kwargs"], summary["filter"], 0.1, None)
-    base = env.unwrapped
     out: dict[str, list[float]] = {k: [] for k in ("success", "error", "along", "off")}
     for seed in seeds:
         obs, _ = env.reset(seed=seed)
-        start = _ee(base)
-        target = base.target.position
-        centers = np.array([c for c, _ in base.obstacles], dtype=float)
-        axis = (target - start) / np.linalg.norm(target - start)
-        wall = float(np.mean(centers @ axis))  # the spheres' centres lie in one plane
+        frame = WallFrame(env)
         while True:
             o = vecnorm.normalize_obs(obs[None]) if vecnorm is not None else obs[None]
             obs, _, term, trunc, info = env.step(model.predict(o, deterministic=True)[0][0])
             if term or trunc:
                 break
-        p = _ee(base)
-        along = float(p @ axis) - wall
+        along, off = frame.where()
         out["success"].append(float(info["is_success"]))
-        out["error"].append(float(np.linalg.norm(p - target)))
+        out["error"].append(float(np.linalg.norm(frame.end_effector() - frame.target)))
         out["along"].append(along)
-        out["off"].append(float(np.linalg.norm((p - start) - ((p - start) @ axis) * axis)))
+        out["off"].append(off)
     return out
 
 

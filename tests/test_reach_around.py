@@ -1,5 +1,6 @@
 """The detour task AIAUVReachAround-v1: registration, spaces, geometry, draws, baselines."""
 
+import importlib.util
 import json
 import subprocess
 import sys
@@ -392,3 +393,87 @@ def test_detour_endings_pools_saved_runs(tmp_path):
         text=True,
     )
     assert bad.returncode == 2 and "not both" in bad.stderr
+
+
+def _escape_module():
+    spec = importlib.util.spec_from_file_location(
+        "detour_escape", ROOT / "scripts" / "detour_escape.py"
+    )
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_escape_noise_is_held_for_the_stated_steps():
+    schedule = _escape_module().noise_schedule
+    rng = np.random.default_rng(0)
+    white = schedule(7, 1, 3, 0.5, rng)
+    assert white.shape == (7, 3) and len({tuple(r) for r in white}) == 7
+    once = schedule(7, 0, 3, 0.5, rng)
+    assert len({tuple(r) for r in once}) == 1
+    held = schedule(10, 4, 3, 0.5, rng)
+    blocks = [held[0:4], held[4:8], held[8:10]]
+    assert all(len({tuple(r) for r in b}) == 1 for b in blocks)
+    assert len({tuple(b[0]) for b in blocks}) == 3  # a new draw at every block
+    big = schedule(20000, 1, 2, 0.37, rng)
+    assert big.std(axis=0) == pytest.approx([0.37, 0.37], rel=0.05)
+    with pytest.raises(ValueError, match="hold"):
+        schedule(5, -1, 2, 0.5, rng)
+
+
+def test_escape_script_refuses_a_run_of_another_task(tmp_path):
+    (tmp_path / "summary.json").write_text(json.dumps({"env_id": "aiauv_gym/AIAUVReach-v1"}))
+    script = ROOT / "scripts" / "detour_escape.py"
+    for argv, expected in (
+        ([str(tmp_path)], "not the detour task"),
+        ([str(tmp_path), "--holds", "-1"], "--holds"),
+        ([str(tmp_path / "none")], "no summary.json"),
+    ):
+        proc = subprocess.run(
+            [sys.executable, str(script), *argv], capture_output=True, text=True, timeout=300
+        )
+        assert proc.returncode == 2 and expected in proc.stderr, proc.stderr[-2000:]
+        assert "Traceback" not in proc.stderr
+
+
+def test_gsde_hyperparams_start_with_the_gaussian_runs_noise():
+    """ppo_gsde.yml: gSDE on the detour, its initial action noise that of ppo.yml."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from baselines import train
+
+    stds = {}
+    for name in ("ppo", "ppo_gsde"):
+        hp = train.load_hyperparams(train.HYPERPARAMS / f"{name}.yml", ID)
+        kwargs = train.algo_kwargs(hp)
+        env = gym.make(ID, **train.env_kwargs_of(hp))
+        obs = np.array([env.reset(seed=s)[0] for s in range(8)])
+        model = PPO("MlpPolicy", DummyVecEnv([lambda e=env: e]), seed=0, device="cpu", **kwargs)
+        if name == "ppo_gsde":
+            assert model.use_sde and model.sde_sample_freq == -1 and model.target_kl
+            model.policy.reset_noise()
+        obs = (obs - obs.mean(0)) / (obs.std(0) + 1e-8)  # as VecNormalize would
+        dist = model.policy.get_distribution(torch.as_tensor(obs, dtype=torch.float32))
+        stds[name] = dist.distribution.stddev.detach().numpy().mean()
+        env.close()
+    assert stds["ppo"] == pytest.approx(np.exp(-1.0), rel=1e-3)
+    assert stds["ppo_gsde"] == pytest.approx(stds["ppo"], rel=0.25)
+
+
+def test_wall_frame_puts_the_start_in_front_and_the_target_past_the_wall():
+    from baselines.detour import WallFrame
+
+    env = gym.make(ID)
+    for seed in range(5):
+        env.reset(seed=seed)
+        frame = WallFrame(env)
+        along, off = frame.where()
+        assert off == pytest.approx(0.0, abs=1e-12)
+        assert along < 0.0 < float(frame.target @ frame.axis) - frame.wall
+        centres = np.array([c for c, _ in env.unwrapped.obstacles])
+        # the centres lie near one plane normal to the line (the target is up to
+        # target_offset = 2 cm off the wall's own line)
+        assert np.ptp(centres @ frame.axis) < 0.02
+    env.close()
