@@ -20,7 +20,8 @@ of std ``sigma`` per action entry (the actions clipped to the box), the noise
 
 and counts the continuations in which the end effector gets ``--off`` metres off
 the start-to-target line (out of the dimple) and those in which it gets past the wall.
-The noise draws are seeded (``--noise-seed``), so the table is reproducible.
+The noise draws are seeded (``--noise-seed``), so the table is reproducible;
+``--json`` saves the numbers and ``--from-json FILE`` prints their table again.
 """
 
 from __future__ import annotations
@@ -175,7 +176,12 @@ def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(
         description=__doc__.splitlines()[0], formatter_class=DefaultsHelpFormatter
     )
-    p.add_argument("run", type=Path, help="a train.py output folder on AIAUVReachAround-v1")
+    p.add_argument(
+        "run", type=Path, nargs="?", help="a train.py output folder on AIAUVReachAround-v1"
+    )
+    p.add_argument(
+        "--from-json", type=Path, help="instead of a run: print the table of a saved --json file"
+    )
     p.add_argument("--episodes", type=positive_int, default=20, help="evaluation episodes")
     p.add_argument("--seed", type=int, default=100000, help="first episode seed")
     p.add_argument(
@@ -195,6 +201,15 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--noise-seed", type=int, default=0, help="seed of the noise draws")
     p.add_argument("--json", type=Path, help="save the numbers here")
     args = p.parse_args(argv)
+    if args.from_json is not None:
+        if args.run is not None:
+            p.error("give a run or --from-json, not both")
+        if not args.from_json.is_file():
+            p.error(f"{args.from_json}: no such file")
+        print(table(json.loads(args.from_json.read_text())))
+        return
+    if args.run is None:
+        p.error("give a run folder (or --from-json)")
     if not (args.run / "summary.json").is_file():
         p.error(f"{args.run} has no summary.json (not a train.py run folder)")
     summary = json.loads((args.run / "summary.json").read_text())

@@ -421,10 +421,28 @@ def test_escape_noise_is_held_for_the_stated_steps():
         schedule(5, -1, 2, 0.5, rng)
 
 
-def test_escape_script_refuses_a_run_of_another_task(tmp_path):
+def test_escape_script_tables_saved_numbers_and_refuses_bad_input(tmp_path):
     (tmp_path / "summary.json").write_text(json.dumps({"env_id": "aiauv_gym/AIAUVReach-v1"}))
     script = ROOT / "scripts" / "detour_escape.py"
+    saved = {
+        "seeds": [1, 2, 3],
+        "stalled_seeds": [2, 3],
+        "trials": 5,
+        "warm": 150,
+        "steps": 150,
+        "off": 0.06,
+        "rows": [{"sigma": 0.37, "hold": 1, "out": 1, "past": 0}],
+    }
+    (tmp_path / "saved.json").write_text(json.dumps(saved))
+    out = subprocess.run(
+        [sys.executable, str(script), "--from-json", str(tmp_path / "saved.json")],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    assert "2 of 3 episodes" in out and "| 0.37 | 1 (white) | 1 of 10 (10%) | 0 of 10 (0%) |" in out
     for argv, expected in (
+        ([str(tmp_path), "--from-json", str(tmp_path / "saved.json")], "not both"),
         ([str(tmp_path)], "not the detour task"),
         ([str(tmp_path), "--holds", "-1"], "--holds"),
         ([str(tmp_path / "none")], "no summary.json"),
