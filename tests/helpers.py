@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import importlib.util
+from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 import gymnasium as gym
@@ -86,3 +89,15 @@ def assert_infos_equal(a: dict, b: dict, where: str) -> None:
         else:
             assert got.dtype == ref.dtype, f"{where}/{key}: dtype {got.dtype} != {ref.dtype}"
             assert np.array_equal(got, ref), f"{where}/{key}: {got} != {ref}"
+
+
+SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
+"""The repository's ``scripts/`` folder (not a package: its files are loaded by path)."""
+
+
+def load_script(name: str) -> ModuleType:
+    """The module of ``scripts/<name>.py``, loaded from its file."""
+    spec = importlib.util.spec_from_file_location(name, SCRIPTS / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module

@@ -1,6 +1,5 @@
 """The detour task AIAUVReachAround-v1: registration, spaces, geometry, draws, baselines."""
 
-import importlib.util
 import json
 import subprocess
 import sys
@@ -9,6 +8,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+from helpers import load_script
 from scipy.spatial.transform import Rotation
 
 from aiauv_gym.envs.config import DetourConfig
@@ -395,17 +395,8 @@ def test_detour_endings_pools_saved_runs(tmp_path):
     assert bad.returncode == 2 and "not both" in bad.stderr
 
 
-def _escape_module():
-    spec = importlib.util.spec_from_file_location(
-        "detour_escape", ROOT / "scripts" / "detour_escape.py"
-    )
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_escape_noise_is_held_for_the_stated_steps():
-    schedule = _escape_module().noise_schedule
+    schedule = load_script("detour_escape").noise_schedule
     rng = np.random.default_rng(0)
     white = schedule(7, 1, 3, 0.5, rng)
     assert white.shape == (7, 3) and len({tuple(r) for r in white}) == 7

@@ -210,13 +210,9 @@ def test_perturbed_starts_stay_within_their_box():
 
 def test_readme_tables_are_written_from_the_run(tmp_path):
     """scripts/readme_tables.py fills the marked README blocks from metrics.json."""
-    import importlib.util
-    from pathlib import Path
+    from helpers import load_script
 
-    path = Path(__file__).resolve().parents[1] / "scripts" / "readme_tables.py"
-    spec = importlib.util.spec_from_file_location("readme_tables", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = load_script("readme_tables")
     run = tmp_path / "run"
     assert scenario_main(["--duration", "2", "--out", str(run), "--no-progress"]) == 0
     readme = tmp_path / "README.md"
