@@ -2,7 +2,8 @@
 
     python scripts/detour_endings.py runs/detour/ppo_filter_s0 --episodes 20 --seed 100000
 
-Runs the trained policy of a ``train.py`` run (deterministic, its frozen normaliser, in
+Runs the trained policy of a ``train.py`` run (deterministic, or with ``--stochastic``
+sampled with its own exploration noise, seeded per episode; its frozen normaliser, in
 its own safety setting) on ``AIAUVReachAround-v1``'s evaluation episodes and, per
 episode, records where the end effector ends up relative to the wall: its coordinate
 along the start-to-target line measured from the wall's plane (negative: in front of
@@ -27,17 +28,29 @@ from baselines.detour import WallFrame
 from baselines.rollouts import build_env, load_run
 
 
-def endings(run: Path, seeds: list[int]) -> dict[str, list[float]]:
-    """Per episode: success, final error [m], along-line and off-line position [m]."""
+def endings(run: Path, seeds: list[int], stochastic: bool = False) -> dict[str, list[float]]:
+    """Per episode: success, final error [m], along-line and off-line position [m].
+
+    ``stochastic``: actions sampled from the policy (torch seeded with the episode's
+    seed; a gSDE policy's exploration matrix drawn once at the episode's start, as
+    ``sde_sample_freq = -1`` draws it once per rollout in training).
+    """
+    import torch
+
     model, vecnorm, summary = load_run(run)
     env = build_env(summary["env_id"], summary["env_kwargs"], summary["filter"], 0.1, None)
     out: dict[str, list[float]] = {k: [] for k in ("success", "error", "along", "off")}
     for seed in seeds:
         obs, _ = env.reset(seed=seed)
         frame = WallFrame(env)
+        if stochastic:
+            torch.manual_seed(seed)
+            if getattr(model, "use_sde", False):
+                model.policy.reset_noise(1)
         while True:
             o = vecnorm.normalize_obs(obs[None]) if vecnorm is not None else obs[None]
-            obs, _, term, trunc, info = env.step(model.predict(o, deterministic=True)[0][0])
+            action = model.predict(o, deterministic=not stochastic)[0][0]
+            obs, _, term, trunc, info = env.step(action)
             if term or trunc:
                 break
         along, off = frame.where()
@@ -94,6 +107,11 @@ def main(argv: list[str] | None = None) -> None:
     )
     p.add_argument("--episodes", type=positive_int, default=20, help="episodes")
     p.add_argument("--seed", type=int, default=100000, help="first episode seed")
+    p.add_argument(
+        "--stochastic",
+        action="store_true",
+        help="sample the policy's actions (its exploration noise) instead of its mean",
+    )
     p.add_argument("--json", type=Path, help="save the per-episode numbers here")
     args = p.parse_args(argv)
     if args.from_json:
@@ -111,7 +129,7 @@ def main(argv: list[str] | None = None) -> None:
         p.error("give a run folder (or --from-json)")
     if not (args.run / "summary.json").is_file():
         p.error(f"{args.run} has no summary.json (not a train.py run folder)")
-    res = endings(args.run, list(range(args.seed, args.seed + args.episodes)))
+    res = endings(args.run, list(range(args.seed, args.seed + args.episodes)), args.stochastic)
     if args.json:
         args.json.write_text(json.dumps(res, indent=1))
     print(table(res))
