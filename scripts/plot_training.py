@@ -10,7 +10,11 @@ the episode's last step), return per episode, cost per episode (violating steps)
 the filter's intervention rate. Prints a markdown table per configuration from each
 run's ``summary.json``: seeds, evaluation success rate and return (mean +- std over
 seeds), the reference controller's return, violating steps during training, steps
-and wall time per run.
+and wall time per run (a run without ``summary.json``, still training, gets dashes).
+``--upto N`` adds a table of the training episodes up to N env steps per
+configuration: episodes, successful ones, the mean return of those in the last
+``--window`` steps before N, and violating steps (mean +- std over seeds), so runs of
+different lengths are compared at one budget.
 """
 
 from __future__ import annotations
@@ -62,12 +66,42 @@ def _pm(values: list[float], fmt: str = ".2f") -> str:
     return f"{np.mean(values):{fmt}} +- {np.std(values):{fmt}}"
 
 
+def training_table(groups: dict[str, list[Path]], upto: int, window: int) -> str:
+    """Markdown: per configuration, its training episodes ending by env step ``upto``."""
+    lines = [
+        f"Training episodes ending by env step {upto} (return: those ending in the last "
+        f"{window} steps before it; mean +- std over seeds)",
+        "",
+        "| configuration | seeds | training episodes | successful | return | violating steps |",
+        "|---|---|---|---|---|---|",
+    ]
+    for name, runs in groups.items():
+        n, ok, ret, cost = [], [], [], []
+        for run in runs:
+            d = load(run)
+            if d["timestep"].max() < upto:
+                raise SystemExit(f"{run} has trained only {d['timestep'].max():.0f} < {upto} steps")
+            sel = d["timestep"] <= upto
+            recent = sel & (d["timestep"] > upto - window)
+            n.append(float(sel.sum()))
+            ok.append(float(d["success"][sel].sum()))
+            ret.append(float(d["return"][recent].mean()))
+            cost.append(float(d["cost"][sel].sum()))
+        lines.append(
+            f"| {name} | {len(runs)} | {_pm(n, '.0f')} | {_pm(ok, '.1f')} | "
+            f"{_pm(ret, '.1f')} | {_pm(cost, '.0f')} |"
+        )
+    return "\n".join(lines)
+
+
 def main() -> None:
     """Plot the curves and print the table."""
     ap = argparse.ArgumentParser()
     ap.add_argument("runs", nargs="+", type=Path)
     ap.add_argument("--out", type=Path, default=Path("docs/figures/training_curves.png"))
     ap.add_argument("--bins", type=int, default=15)
+    ap.add_argument("--upto", type=int, help="also tabulate training episodes up to this step")
+    ap.add_argument("--window", type=int, default=100_000, help="--upto: return window [steps]")
     args = ap.parse_args()
     groups: dict[str, list[Path]] = defaultdict(list)
     for run in args.runs:
@@ -91,7 +125,11 @@ def main() -> None:
             if len(runs) > 1:
                 lo, hi = np.nanmin(curves[:, ok], 0), np.nanmax(curves[:, ok], 0)
                 ax.fill_between(centres[ok], lo, hi, alpha=0.2)
-        sums = [json.loads((r / "summary.json").read_text()) for r in runs]
+        sums = [
+            json.loads((r / "summary.json").read_text())
+            for r in runs
+            if (r / "summary.json").is_file()
+        ]
         ref = [s["reference_return"] for s in sums if s.get("reference_return") is not None]
         print(
             f"| {name} | {len(runs)} | {_pm([s['success_rate'] for s in sums])} | "
@@ -100,6 +138,9 @@ def main() -> None:
             f"{_pm([s['timesteps'] for s in sums], '.0f')} | "
             f"{_pm([s['wall_time_s'] for s in sums], '.0f')} |"
         )
+    if args.upto is not None:
+        print()
+        print(training_table(groups, args.upto, args.window))
     for ax, (_, label) in zip(axes, PANELS, strict=True):
         ax.set_xlabel("environment steps [thousands]")
         ax.set_ylabel(label)
