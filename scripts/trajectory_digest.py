@@ -4,7 +4,9 @@ Runs, from fixed seeds, 300 steps of the raw Reach env (inputs mode, random inpu
 300 steps of the env + SafetyFilter in each mode (applied inputs and states), and
 200 steps of the ``task_rates`` env (states and rewards) and 100 steps of the native
 vector env (4 vehicles, each batched action mode: states, rewards, observations), and
-prints one digest per run. Two checkouts that print the same digests produce the same
+the episodes the resets draw (every id, 100 seeds each, then 100 unseeded resets: start
+state, target, obstacles, observation and the reset info's barriers), and prints one
+digest per run. Two checkouts that print the same digests produce the same
 trajectories to the last bit on this machine.
 
 Run: ``python scripts/trajectory_digest.py`` (on another checkout:
@@ -72,6 +74,21 @@ def main() -> None:
             obs, reward, *_ = venv.step(vrng.uniform(-1, 1, (4, 15)))
             out += [venv.state, reward, obs]
         print(f"native vector env ({action_mode})", digest(out))
+    for env_id in (REACH, "aiauv_gym/AIAUVStationKeeping-v1", "aiauv_gym/AIAUVReachAround-v1"):
+        print(f"resets ({env_id.split('/')[1]})", digest(reset_draws(env_id)))
+
+
+def reset_draws(env_id: str, seeds: int = 100) -> list:
+    """What each reset drew and what it reports: seeded, then unseeded, resets."""
+    env = gym.make(env_id, action_mode="inputs").unwrapped
+    out: list = []
+    for k in range(2 * seeds):
+        obs, info = env.reset(seed=k if k < seeds else None)
+        target = env.target
+        out += [env.state, target.position, target.quaternion, obs]
+        out += [np.append(c, r) for c, r in env.obstacles]
+        out.append(list(info["barriers"].values()))
+    return out
 
 
 if __name__ == "__main__":

@@ -223,3 +223,32 @@ def test_precision_term_is_the_single_envs_formula_to_the_last_bit():
         err = infos["ee_position_error"][stepped]
         ref = [env.envs[0].w_precision * math.exp(-((float(d) / scale) ** 2)) for d in err]
         assert np.array_equal(infos["reward_precision"][stepped], np.array(ref))
+
+
+def test_add_infos_is_add_info_per_item():
+    """The batched info merge gives the dict of Gymnasium's ``_add_info`` called per item."""
+    env = make_vector_env(REACH, 5, action_mode="inputs")
+    rng = np.random.default_rng(0)
+
+    def info(k):
+        out = {
+            "cost": float(rng.uniform()),
+            "n": int(k),
+            "ok": bool(k % 2),
+            "arr": rng.normal(size=3),
+            "nested": {"a": float(k), "deep": {"b": k}},
+        }
+        return out
+
+    base = {"cost": np.arange(5.0), "_cost": np.array([1, 0, 0, 1, 0], dtype=bool)}
+    for items in (
+        [(1, info(1)), (4, info(4)), (2, info(2))],  # same keys: the batched path
+        [(0, info(0)), (3, {"cost": 1.0, "other": "x"})],  # keys differ: per item
+    ):
+        ref: dict = {k: v.copy() for k, v in base.items()}
+        for i, item in items:
+            ref = env._add_info(ref, item, i)
+        got = env._add_infos({k: v.copy() for k, v in base.items()}, items)
+        assert_infos_equal(got, ref, "add_infos")
+        assert list(got) == list(ref)
+    env.close()

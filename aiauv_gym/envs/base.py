@@ -329,7 +329,8 @@ class AIAUVBaseEnv(gym.Env):
 
     def _default_episode(self) -> EpisodeSpec:
         x = self.model.initial_state(theta=THETA0)
-        pose = self.model.end_effector_pose(x[: self.model.n_config])
+        # x is the env's own finite state: the pose without AIAUV's argument checks
+        pose = self.model._end_effector_pose(x[: self.model.n_config])
         target = TargetPose(pose[:3, 3].copy(), rot_to_quat(pose[:3, :3]))
         return EpisodeSpec(x, target, [(pose[:3, 3] + np.array([0.0, 0.0, 1.0]), 0.2)])
 
@@ -474,8 +475,8 @@ class AIAUVBaseEnv(gym.Env):
             raise ConfigurationError(
                 f"unknown reset options {sorted(unknown)}; use target, obstacles, state"
             )
-        spec, ctx, safe_set = self._sample_valid_episode(options)
-        self._set_episode(spec, ctx, safe_set)
+        spec, ctx, safe_set, values = self._sample_valid_episode(options)
+        self._set_episode(spec, ctx, safe_set, values)
         self._actions.reset()
         self._on_reset()
         if self.render_mode == "human":
@@ -483,12 +484,12 @@ class AIAUVBaseEnv(gym.Env):
         return self._observation(), self._info_reset()
 
     def _sample_valid_episode(self, options: dict[str, Any]):
-        """A start (spec, its context, its safe set) with every barrier > reset_margin."""
+        """A start (spec; its context, safe set, barrier values): every barrier > reset_margin."""
         for _ in range(200):
             spec = self._apply_options(self._sample_episode(), options)
             ctx, safe_set, values = self._values_at(spec)
-            if np.min(values) > self.reset_margin:
-                return spec, ctx, safe_set
+            if values.min() > self.reset_margin:
+                return spec, ctx, safe_set, values
             if "state" in options:
                 break
         names = safe_set.names
@@ -537,8 +538,18 @@ class AIAUVBaseEnv(gym.Env):
         safe_set = self._safe_set_template.with_obstacles(spec.obstacles)
         return ctx, safe_set, safe_set.values(ctx)
 
-    def _set_episode(self, spec: EpisodeSpec, ctx=None, safe_set: SafeSet | None = None) -> None:
-        """Install an episode; ``ctx`` and ``safe_set`` of its start state if known."""
+    def _set_episode(
+        self,
+        spec: EpisodeSpec,
+        ctx=None,
+        safe_set: SafeSet | None = None,
+        values: np.ndarray | None = None,
+    ) -> None:
+        """Install an episode; ``ctx``, ``safe_set`` and its barrier values at the start if known.
+
+        ``values`` must be ``safe_set.values(ctx)`` (:meth:`_values_at`): the same
+        barriers at the same context, so not evaluated again.
+        """
         self._x = spec.state.copy()
         self._target = spec.target
         self._obstacles = [(np.asarray(c, dtype=float).copy(), float(r)) for c, r in spec.obstacles]
@@ -553,7 +564,12 @@ class AIAUVBaseEnv(gym.Env):
         self._steps = 0
         self._start_position = self._x[:3].copy()
         self._est_ctx = None
-        self._update_context(ctx)
+        if ctx is not None and values is not None:
+            self._ctx = ctx
+            self._h = values
+            self._pos_err, self._att_err = self._errors(ctx)
+        else:
+            self._update_context(ctx)
 
     def _update_context(self, ctx: ControlContext | None = None) -> None:
         self._ctx = build_context(self.model, self._x, self._t) if ctx is None else ctx
@@ -562,8 +578,12 @@ class AIAUVBaseEnv(gym.Env):
     def _measures(self, ctx: ControlContext) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Barrier values, EE position error p_e - p_d [m] and attitude error at ``ctx``."""
         h = np.concatenate([b.values(ctx) for b in self._barriers])
+        return (h, *self._errors(ctx))
+
+    def _errors(self, ctx: ControlContext) -> tuple[np.ndarray, np.ndarray]:
+        """EE position error p_e - p_d [m] and attitude error at ``ctx``."""
         pos_err = ctx.ee_position - self._target.position
-        return h, pos_err, attitude_error(self._target.quaternion, ctx.ee_rotation)
+        return pos_err, attitude_error(self._target.quaternion, ctx.ee_rotation)
 
     # ---------------------------------------------------------------- step
     def scale_action(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -656,17 +676,23 @@ class AIAUVBaseEnv(gym.Env):
         """Base at the origin with a random yaw, joints near :data:`THETA0`, at rest."""
         rng = self.np_random
         yaw = rng.uniform(-yaw_range, yaw_range)
-        q = np.array([np.cos(yaw / 2.0), 0.0, 0.0, np.sin(yaw / 2.0)])
-        theta = THETA0 + rng.uniform(-joint_noise, joint_noise, self.model.n_joints)
-        return self.model.initial_state(q=q, theta=theta)
+        n = self.model.n_joints
+        theta = THETA0 + rng.uniform(-joint_noise, joint_noise, n)
+        # the layout of AIAUV.initial_state(q=..., theta=...), assembled in place
+        x = np.zeros(self.model.n_state)
+        x[3] = np.cos(yaw / 2.0)
+        x[6] = np.sin(yaw / 2.0)
+        x[7 : 7 + n] = theta
+        return x
 
     def _ee_pose(self, x: np.ndarray) -> TargetPose:
-        pose = self.model.end_effector_pose(x[: self.model.n_config])
+        # x is the env's own finite state: the pose without AIAUV's argument checks
+        pose = self.model._end_effector_pose(x[: self.model.n_config])
         return TargetPose(pose[:3, 3].copy(), rot_to_quat(pose[:3, :3]))
 
     def _random_unit(self) -> np.ndarray:
         v = self.np_random.normal(size=3)
-        return v / max(float(np.linalg.norm(v)), 1e-12)
+        return v / max(math.sqrt(v.dot(v)), 1e-12)  # np.linalg.norm's arithmetic
 
     def _rotate(self, quat: np.ndarray, max_angle: float) -> np.ndarray:
         """``quat`` turned by a random angle in [0, max_angle] about a random axis."""
@@ -674,7 +700,7 @@ class AIAUVBaseEnv(gym.Env):
         axis = self._random_unit()
         dq = np.concatenate([[np.cos(angle / 2.0)], np.sin(angle / 2.0) * axis])
         out = quat_multiply(dq, quat)
-        return out / np.linalg.norm(out)
+        return out / math.sqrt(out.dot(out))  # np.linalg.norm's arithmetic
 
     # --------------------------------------------------------- task hooks
     def _sample_episode(self) -> EpisodeSpec:

@@ -307,7 +307,9 @@ class AIAUVReachEnv(AIAUVBaseEnv):
             radius = rng.uniform(*self.obstacle_radius)
             centre = start + rng.uniform(0.3, 0.7) * (goal - start) + 0.15 * self._random_unit()
             clearance = radius + self.obstacle_margin + 0.05
-            if min(np.linalg.norm(start - centre), np.linalg.norm(goal - centre)) > clearance:
+            d_start, d_goal = start - centre, goal - centre
+            # np.linalg.norm's arithmetic (sqrt of the dot product), without its overhead
+            if min(math.sqrt(d_start.dot(d_start)), math.sqrt(d_goal.dot(d_goal))) > clearance:
                 return centre, radius
         return start + 2.0 * (goal - start), self.obstacle_radius[0]
 

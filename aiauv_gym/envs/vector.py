@@ -337,11 +337,10 @@ class AIAUVVectorEnv(VectorEnv):
                 raise ConfigurationError(
                     f"options['reset_mask'] must be a bool array of shape ({n},) with a True"
                 )
-        infos: dict[str, Any] = {}
-        for i in np.flatnonzero(mask):
-            _, info = self._reset_one(int(i), seeds[i], options)
-            infos = self._add_info(infos, info, int(i))
-        return self._obs.copy(), infos
+        items = [
+            (int(i), self._reset_one(int(i), seeds[i], options)[1]) for i in np.flatnonzero(mask)
+        ]
+        return self._obs.copy(), self._add_infos({}, items)
 
     # ------------------------------------------------------------- step
     def _check_actions(self, actions: Any, what: str = "actions") -> np.ndarray:
@@ -453,9 +452,10 @@ class AIAUVVectorEnv(VectorEnv):
             truncated[resetting] = False
             done[resetting] = False
             infos = _masked(infos, ~resetting)
-            for i in np.flatnonzero(resetting):
-                _, info = self._reset_one(int(i), None, None)
-                infos = self._add_info(infos, info, int(i))
+            items = [
+                (int(i), self._reset_one(int(i), None, None)[1]) for i in np.flatnonzero(resetting)
+            ]
+            infos = self._add_infos(infos, items)
             _prune(infos)
         if self.autoreset_mode == AutoresetMode.SAME_STEP and done.any():
             final_obs = np.full(n, None, dtype=object)
@@ -463,9 +463,8 @@ class AIAUVVectorEnv(VectorEnv):
                 final_obs[i] = obs[i].copy()
             final_info = _masked(infos, done)
             infos = _masked(infos, ~done)
-            for i in np.flatnonzero(done):
-                _, info = self._reset_one(int(i), None, None)
-                infos = self._add_info(infos, info, int(i))
+            items = [(int(i), self._reset_one(int(i), None, None)[1]) for i in np.flatnonzero(done)]
+            infos = self._add_infos(infos, items)
             _prune(infos)
             infos["final_obs"] = final_obs
             infos["_final_obs"] = done.copy()
@@ -722,6 +721,41 @@ class AIAUVVectorEnv(VectorEnv):
         if end.any():
             infos["episode_cost"] = np.where(end, self._cum_cost, 0.0)
             infos["_episode_cost"] = end
+
+    def _add_infos(self, infos: dict[str, Any], items: list[tuple[int, dict[str, Any]]]) -> dict:
+        """``_add_info`` of every ``(vehicle, info)`` in ``items``, in order, key by key.
+
+        The same dict as Gymnasium's ``_add_info`` called once per item (arrays typed by
+        the first value, masks set); one pass per key instead of one per vehicle and
+        key. Items whose keys differ, or a ``final_obs`` key, take ``_add_info`` itself.
+        """
+        if not items:
+            return infos
+        keys = list(items[0][1])
+        if "final_obs" in keys or any(list(info) != keys for _, info in items[1:]):
+            for i, info in items:
+                infos = self._add_info(infos, info, i)
+            return infos
+        idx = [i for i, _ in items]
+        for key in keys:
+            values = [info[key] for _, info in items]
+            nested = [isinstance(v, dict) for v in values]
+            if any(nested):
+                if not all(nested):
+                    for i, info in items:
+                        infos = self._add_info(infos, {key: info[key]}, i)
+                    continue
+                array = self._add_infos(infos.get(key, {}), list(zip(idx, values, strict=True)))
+            else:
+                array = infos.get(key)
+                if array is None:
+                    array = self._add_info({}, {key: values[0]}, idx[0])[key]
+                for i, v in zip(idx, values, strict=True):
+                    array[i] = v
+            mask = infos.get(f"_{key}", np.zeros(self.num_envs, dtype=np.bool_))
+            mask[idx] = True
+            infos[key], infos[f"_{key}"] = array, mask
+        return infos
 
     def close_extras(self, **kwargs: Any) -> None:
         """Close the single envs."""

@@ -240,13 +240,21 @@ class AIAUV:
         Args:
             xi: Configuration (p, q, theta). Shape (7+n,).
         """
-        xi = self._check_config(xi)
+        return self._link_poses(self._check_config(xi))
+
+    def _link_poses(self, xi: np.ndarray) -> np.ndarray:
+        """:meth:`link_poses` of a checked configuration (float64, shape (7+n,))."""
         q = xi[3:7] / np.linalg.norm(xi[3:7])
-        return kin.link_poses(self._pk[packed.LENGTHS], self._rots(xi[7:]), xi[:3].copy(), q)
+        rots = kin.joint_rotations(self._pk[packed.AXES], xi[7:])
+        return kin.link_poses(self._pk[packed.LENGTHS], rots, xi[:3].copy(), q)
 
     def end_effector_pose(self, xi: object) -> np.ndarray:
         """World pose H_e = H_{n+1} A_e of the end-effector (4.27)-(4.28). Shape (4, 4)."""
-        head = self.link_poses(xi)[-1]
+        return self._end_effector_pose(self._check_config(xi))
+
+    def _end_effector_pose(self, xi: np.ndarray) -> np.ndarray:
+        """:meth:`end_effector_pose` of a checked configuration (float64, shape (7+n,))."""
+        head = self._link_poses(xi)[-1]
         out = head.copy()
         out[:3, 3] += self._ee_offset * head[:3, 0]
         return out
