@@ -1,7 +1,8 @@
 """SHA-256 digests of seeded trajectories: is a speed change bit for bit?
 
 Runs, from fixed seeds, 300 steps of the raw Reach env (inputs mode, random inputs),
-300 steps of the env + SafetyFilter in each mode (applied inputs and states), and
+300 steps of the env + SafetyFilter in each mode (applied inputs and states), 150 of
+the robust filter in a current (the same), and
 200 steps of the ``task_rates`` env (states and rewards) and 100 steps of the native
 vector env (4 vehicles, each batched action mode: states, rewards, observations), and
 the episodes the resets draw (every id, 100 seeds each, then 100 unseeded resets: start
@@ -56,6 +57,18 @@ def main() -> None:
             if term or trunc:
                 filt.reset()
         print(f"env + SafetyFilter ({mode})", digest(out))
+    robust = SafetyFilter(
+        gym.make(REACH, action_mode="inputs", current=(0.3, 0.1, 0.0)), robust=True
+    )
+    robust.reset(seed=3)
+    rrng = np.random.default_rng(3)  # its own stream: the digests after it stay comparable
+    out = []
+    for _ in range(150):
+        *_, term, trunc, info = robust.step(rrng.uniform(-1, 1, 15).astype(np.float32))
+        out += [info["safety"]["applied_input"], robust.unwrapped.state]
+        if term or trunc:
+            robust.reset()
+    print("env + SafetyFilter (robust, current 0.3 m/s)", digest(out))
     task = gym.make(REACH, action_mode="task_rates")
     task.reset(seed=3)
     out = []

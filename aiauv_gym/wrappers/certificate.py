@@ -527,6 +527,31 @@ def _rollout_period(
 
 
 @njit(**_JIT)
+def _rollout_buffers(x0: np.ndarray, u0: np.ndarray, pk: tuple, nb: int):
+    """A rollout's scratch from its start: ``(ws, cws, vals, gaps, x, xn, u, u_next)``.
+
+    The model workspace assembled and factored at ``x0``; ``x`` and ``u`` copies of the
+    start state and input, ``xn`` and ``u_next`` their swap partners, ``vals`` and
+    ``gaps`` one entry per barrier.
+    """
+    ws = dyn.make_workspace(pk)
+    cws = _cert_workspace(pk)
+    x = x0.copy()
+    dyn.assemble_ws(x, pk, ws)
+    dyn.factor_ws(ws)
+    return (
+        ws,
+        cws,
+        np.empty(nb),
+        np.empty(nb),
+        x,
+        np.empty(x.shape[0]),
+        u0.copy(),
+        np.empty(u0.shape[0]),
+    )
+
+
+@njit(**_JIT)
 def _rollout_core(
     x0: np.ndarray,
     u0: np.ndarray,
@@ -553,16 +578,7 @@ def _rollout_core(
     k = safe_set[1].shape[0]
     h = dt / n_sub
     stride = 1 if station else 0  # margin row of period s: s * stride
-    ws = dyn.make_workspace(pk)
-    cws = _cert_workspace(pk)
-    vals = np.empty(nb)
-    gaps = np.empty(nb)
-    x = x0.copy()
-    xn = np.empty(x.shape[0])
-    u = u0.copy()
-    u_next = np.empty(u.shape[0])
-    dyn.assemble_ws(x, pk, ws)
-    dyn.factor_ws(ws)
+    ws, cws, vals, gaps, x, xn, u, u_next = _rollout_buffers(x0, u0, pk, nb)
     lowest = np.inf
     for step in range(max_steps):
         plan[step, :] = u

@@ -64,10 +64,10 @@ from aiauv_gym.model import packed
 from aiauv_gym.wrappers.certificate import (
     Certificate,
     _backup_terms,
-    _cert_workspace,
     _CertifierBase,
     _least_norm_in_box,
     _momentum_ws,
+    _rollout_buffers,
     _rollout_core,
     _rollout_period,
     _same_bits,
@@ -337,18 +337,9 @@ def hold_rollout(
     n = pk[packed.AXES].shape[0]
     nd = 6 + n
     h = dt / n_sub
-    ws = dyn.make_workspace(pk)
-    cws = _cert_workspace(pk)
-    vals = np.empty(nb)
-    gaps = np.empty(nb)
+    ws, cws, vals, gaps, x, xn, u, u_next = _rollout_buffers(x0, u0, pk, nb)
     e, me = np.empty(nd), np.empty(nd)
     hq = hold_q.copy()
-    x = x0.copy()
-    xn = np.empty(x.shape[0])
-    u = u0.copy()
-    u_next = np.empty(u.shape[0])
-    dyn.assemble_ws(x, pk, ws)
-    dyn.factor_ws(ws)
     lowest = np.inf
     for step in range(max_steps):
         plan[step, :] = u
