@@ -329,10 +329,8 @@ class AIAUVBaseEnv(gym.Env):
 
     def _default_episode(self) -> EpisodeSpec:
         x = self.model.initial_state(theta=THETA0)
-        # x is the env's own finite state: the pose without AIAUV's argument checks
-        pose = self.model._end_effector_pose(x[: self.model.n_config])
-        target = TargetPose(pose[:3, 3].copy(), rot_to_quat(pose[:3, :3]))
-        return EpisodeSpec(x, target, [(pose[:3, 3] + np.array([0.0, 0.0, 1.0]), 0.2)])
+        target = self._ee_pose(x)
+        return EpisodeSpec(x, target, [(target.position + np.array([0.0, 0.0, 1.0]), 0.2)])
 
     # ---------------------------------------------------------- properties
     @property
@@ -564,16 +562,17 @@ class AIAUVBaseEnv(gym.Env):
         self._steps = 0
         self._start_position = self._x[:3].copy()
         self._est_ctx = None
-        if ctx is not None and values is not None:
-            self._ctx = ctx
-            self._h = values
-            self._pos_err, self._att_err = self._errors(ctx)
-        else:
-            self._update_context(ctx)
+        self._update_context(ctx, None if ctx is None else values)
 
-    def _update_context(self, ctx: ControlContext | None = None) -> None:
+    def _update_context(
+        self, ctx: ControlContext | None = None, h: np.ndarray | None = None
+    ) -> None:
+        """The context at the state (``ctx`` if given) and its measures (``h`` if given)."""
         self._ctx = build_context(self.model, self._x, self._t) if ctx is None else ctx
-        self._h, self._pos_err, self._att_err = self._measures(self._ctx)
+        if h is None:
+            self._h, self._pos_err, self._att_err = self._measures(self._ctx)
+        else:
+            self._h, (self._pos_err, self._att_err) = h, self._errors(self._ctx)
 
     def _measures(self, ctx: ControlContext) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Barrier values, EE position error p_e - p_d [m] and attitude error at ``ctx``."""
