@@ -236,9 +236,9 @@ def test_estimator_takes_the_certificates_prediction_bit_for_bit():
         robust, given = env._robust, []
         inner = robust.observe
 
-        def observe(x, u, x_next, predicted=None, cert=True, inner=inner, share=share, given=given):
+        def observe(x, u, x_next, predicted=None, inner=inner, share=share, given=given):
             given.append(predicted is not None)
-            inner(x, u, x_next, predicted if share else None, cert)
+            inner(x, u, x_next, predicted if share else None)
 
         robust.observe = observe
         env.reset(seed=3)
@@ -395,7 +395,7 @@ def test_hold_backup_settles_where_the_velocity_only_backup_creeps():
 
 
 def test_hold_point_stays_while_the_backup_is_applied():
-    """Kept while the backup is applied certified (or unclipped); dropped otherwise."""
+    """Kept while the backup toward it is applied; dropped by any other input."""
     filt = SafetyFilter(mk(current=tuple(DIAGONAL)), robust=True)
     filt.reset(seed=0)
     robust, base = filt._robust, filt.unwrapped
@@ -403,25 +403,95 @@ def test_hold_point_stays_while_the_backup_is_applied():
     x0[15:] = np.random.default_rng(0).normal(0, 0.05, 14)  # moving: the hold pulls back
     u = robust.brake(x0, u_prev)
     x1 = predict(x0, u, robust._plant_args)
-    robust.observe(x0, u, x1, certified=True)
+    robust.observe(x0, u, x1)
     np.testing.assert_array_equal(robust.hold_point, x0[:15])
     u1 = robust.brake(x1, u)  # toward x0's configuration, not x1's
     u_fresh, *_ = station_input(x1, robust._pk, robust.brake_rate, u, robust._du_max, 50.0)
     assert not np.allclose(u1, u_fresh)
     x2 = predict(x1, u1, robust._plant_args)
-    robust.observe(x1, u1, x2, certified=True)
+    robust.observe(x1, u1, x2)
     np.testing.assert_array_equal(robust.hold_point, x0[:15])
     robust.brake(x2, u1)
     robust.observe(
         x2, np.zeros(15), predict(x2, np.zeros(15), robust._plant_args)
     )  # not the backup
     assert robust.hold_point is None
-    # a clipped backup applied uncertified drops the hold point
-    robust.brake(x0, u_prev)
-    robust._brake = (*robust._brake[:3], False)  # as if the box had clipped it
-    robust.observe(x0, robust._brake[1], x1, certified=False)
-    assert robust.hold_point is None
     # RobustSpec(hold_configuration=False): the velocity-only backup, no hold point
     flat = SafetyFilter(mk(current=tuple(DIAGONAL)), robust=RobustSpec(hold_configuration=False))
     flat.reset(seed=0)
     assert flat._robust.hold_gain == 0.0 and flat._robust.hold_point is None
+
+
+def test_alternative_is_the_backup_from_a_fresh_hold_point():
+    filt = SafetyFilter(mk(current=tuple(DIAGONAL)), robust=True)
+    filt.reset(seed=0)
+    robust, base = filt._robust, filt.unwrapped
+    x0, u_prev = base.feedback_state.copy(), base.last_input.copy()
+    assert robust.alternatives(x0, u_prev) == []  # no hold point kept yet
+    x0[15:] = np.random.default_rng(0).normal(0, 0.05, 14)
+    u = robust.brake(x0, u_prev)
+    x1 = predict(x0, u, robust._plant_args)
+    robust.observe(x0, u, x1)  # the hold point is x0's configuration
+    kept = robust.brake(x1, u)
+    (alt,) = robust.alternatives(x1, u)
+    fresh, *_ = hold_backup_input(
+        x1, robust._pk, robust.brake_rate, robust.hold_gain, x1[:15].copy(), u,
+        robust._du_max, robust._u_max,
+    )  # fmt: skip
+    np.testing.assert_array_equal(alt, fresh)
+    assert not np.allclose(alt, kept)
+    # applied, the fresh backup makes x1's configuration the hold point
+    robust.observe(x1, alt, predict(x1, alt, robust._plant_args))
+    np.testing.assert_array_equal(robust.hold_point, x1[:15])
+
+
+def _near_start_episode(env_id: str, adversary: str, seed: int, alternatives: bool) -> dict:
+    """A falsifier episode (obstacle near the start, 0.25 m/s at 45 deg), 40 steps."""
+    from aiauv_gym.wrappers.falsifier import _near_start_obstacle, make_policy
+
+    c = 0.25 * np.array([np.cos(np.pi / 4), np.sin(np.pi / 4), 0.0])
+    filt = SafetyFilter(mk(current=tuple(c)), mode="single", robust=True)
+    if not alternatives:
+        filt._robust.alternatives = lambda x, u_prev: []
+    policy, rng = make_policy(adversary), np.random.default_rng(10_000 + seed)
+    filt.reset(seed=seed)
+    filt.reset(seed=seed, options={"obstacles": _near_start_obstacle(filt, rng)})
+    lowest, uncertified = np.inf, []
+    for k in range(40):
+        *_, term, trunc, info = filt.step(policy(filt, rng, k).astype(np.float32))
+        lowest = min(lowest, info["min_barrier"])
+        if not info["safety"]["certified"]:
+            uncertified.append(k)
+        if term or trunc:
+            break
+    return {"min_barrier": lowest, "uncertified": uncertified}
+
+
+def test_fresh_hold_point_keeps_the_falsifiers_joint_limit_episode_certified():
+    """The episode that crossed joint 5's limit (-0.037 rad) after step 19's certificate.
+
+    At step 20 the backup toward the kept hold point misses its margins by 1.3 mm;
+    in 0.4.0 it was then applied uncertified, the clipped backup dropped its hold
+    point and the velocity-only backup let the joint creep past its limit. The
+    backup from a fresh hold point is certified there.
+    """
+    without = _near_start_episode(REACH, "uniform", 1, alternatives=False)
+    assert 20 in without["uncertified"]  # the kept hold point's backup alone: not certified
+    with_it = _near_start_episode(REACH, "uniform", 1, alternatives=True)
+    assert with_it["min_barrier"] > 0.0 and 20 not in with_it["uncertified"], with_it
+
+
+def test_comparing_with_a_fresh_hold_point_lets_an_overshooting_hold_go():
+    """Why the comparison: a kept hold point alone, applied uncertified and clipped.
+
+    StationKeeping, ``const_plus`` with the obstacle near the start (the episode that
+    made 0.4.0 drop a clipped uncertified backup's hold point): held without the
+    alternative, the PD overshoots under the input rate bound into a joint limit;
+    compared with the fresh hold point's backup at every uncertified step, it is let
+    go and no barrier is crossed.
+    """
+    sk = "aiauv_gym/AIAUVStationKeeping-v1"
+    held = _near_start_episode(sk, "const_plus", 1, alternatives=False)
+    assert held["min_barrier"] < -0.1
+    compared = _near_start_episode(sk, "const_plus", 1, alternatives=True)
+    assert compared["min_barrier"] > 0.0, compared

@@ -887,6 +887,13 @@ class _CertifierBase:
         )
         return u
 
+    def alternatives(self, x: np.ndarray, u_prev: np.ndarray) -> list[np.ndarray]:
+        """Other backup inputs to certify where the brake is not: here none.
+
+        The robust certifier's: :meth:`RobustCertifier.alternatives`.
+        """
+        return []
+
     def barrier_values(self, x: np.ndarray) -> np.ndarray:
         """The env's barrier values at x, computed by the certificate's kernel."""
         vals = np.empty(self._margins.shape[0])

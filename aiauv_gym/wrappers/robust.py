@@ -875,6 +875,7 @@ class RobustCertifier(_CertifierBase):
         self._brake: tuple | None = None  # (x, u, hold_q) of the last brake computed
         self._viable = True
         self._noise = self._noise_bound()
+        self._alts: list[tuple] = []  # (x, u, hold point) of this step's alternatives()
 
     def _noise_bound(self) -> tuple[np.ndarray, np.ndarray]:
         """Per-DOF bounds on the sensed configuration and velocity error (e_q0, e_z0)."""
@@ -905,35 +906,31 @@ class RobustCertifier(_CertifierBase):
         u: np.ndarray,
         x_next: np.ndarray,
         predicted: np.ndarray | None = None,
-        certified: bool = True,
     ) -> None:
         """One control period of (feedback state, applied input, next feedback state).
 
         ``predicted``: this certifier's model state one period after x with u (the
         applied certificate's first period, ``Certificate.next_state``), if there is
         one: the estimator's own prediction at the same estimate, bit for bit
-        (:meth:`DisturbanceObserver.update`). ``certified``: whether u was applied
-        with a certificate. The hold point stays while the backup is applied
-        *certified* (its rollout, with that hold point, showed the model coming to
-        rest inside the tube), or uncertified but inside the input box (the PD's
-        linear regime, where a persistent force leaves a bounded offset); any other
-        input, or a clipped backup applied uncertified, drops it, and the next backup
-        starts from a fresh hold point (zero hold error: the velocity-only station
-        keeping at that step). Clipped by the input rate bound far from its hold
-        point the PD can overshoot into a barrier (measured: docs/safety.md, "The
-        configuration hold").
+        (:meth:`DisturbanceObserver.update`). The hold point stays while the backup
+        toward it is applied, certified or not; the backup from a fresh hold point
+        (:meth:`alternatives`), applied, makes x's configuration the hold point; any
+        other input drops it (the next backup starts from a fresh one). Where the
+        backup toward the kept point is not certified the filter certifies the fresh
+        one too and, if neither is, applies the one whose rollout came closer to its
+        margins, so an uncertified PD that overshoots under the input rate bound is
+        let go once the fresh point does better (docs/safety.md, "The configuration
+        hold").
         """
         est = self.observer.update(x, u, x_next, predicted)
         if self.hold:
             last = self._brake
-            keep = (
-                last is not None
-                and _same_bits(last[0], x)
-                and _same_bits(last[1], u)
-                and (certified or last[3])
-            )
+            keep = last is not None and _same_bits(last[0], x) and _same_bits(last[1], u)
             self._hold_q = last[2] if keep else None
-            self._brake = None
+            for alt_x, alt_u, alt_q in self._alts:  # the fresh hold point's backup applied
+                if _same_bits(alt_x, x) and _same_bits(alt_u, u):
+                    self._hold_q = alt_q
+            self._brake, self._alts = None, []
         speed = float(np.linalg.norm(est.current))
         if speed > self.spec.current_speed:  # outside the class: keep the estimate, say so
             bound = est.current_bound
@@ -979,6 +976,33 @@ class RobustCertifier(_CertifierBase):
         )
         self._brake = (x.copy(), u.copy(), hold_q, bool(unclipped))
         return u
+
+    def alternatives(self, x: np.ndarray, u_prev: np.ndarray) -> list[np.ndarray]:
+        """Other backups to certify where the backup toward the kept hold point fails.
+
+        With a kept hold point (:attr:`hold_point`): the backup at x from a *fresh*
+        one, x's own configuration (zero hold error: the velocity-only station keeping
+        at this step; its rollout then holds the model's configuration after the
+        first period, as every candidate's does). Empty otherwise. The filter
+        certifies each in turn; where none is certified either, it applies the one
+        whose rollout came closest to its margins (:meth:`compared`).
+        """
+        if not self.hold or self._hold_q is None:
+            return []
+        x = np.asarray(x, dtype=np.float64)
+        fresh = x[: 7 + self.nominal.n_joints].copy()
+        u, *_ = hold_backup_input(
+            x,
+            self._pk,
+            self.brake_rate,
+            self.hold_gain,
+            fresh,
+            np.asarray(u_prev, dtype=np.float64),
+            self._du_max,
+            self._u_max,
+        )
+        self._alts = [(x.copy(), u.copy(), fresh)]
+        return [u]
 
     @property
     def hold_point(self) -> np.ndarray | None:

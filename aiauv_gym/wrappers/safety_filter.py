@@ -317,7 +317,7 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
             "min_barrier": info["min_barrier"],
         }
         if self._robust is not None:
-            safety.update(self._robust_observe(x_before, u_safe, decision["certified"]))
+            safety.update(self._robust_observe(x_before, u_safe))
         if self.record_timing:
             safety["filter_time_s"] = self.last_filter_time_s
         if self.correction_penalty > 0:
@@ -378,12 +378,25 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
             result = cert.certify(x, brake, margins)
         if result.ok:
             return self._decision(brake, 3, result, rollouts, qp_status)
+        # robust: the backup from a fresh hold point, certified in turn; if it is not
+        # either, the one of the two whose rollout came closer to its margins is kept
+        best_u, best = brake, result
+        alternatives = cert.alternatives(x, u_prev)
+        for alt in alternatives:
+            rollouts += 1
+            res = cert.certify(x, alt, margins)
+            if res.ok:
+                return self._decision(alt, 3, res, rollouts, qp_status)
+            if res.min_barrier > best.min_barrier:
+                best_u, best = alt, res
         if np.any(margins > 0):
             rollouts += 1
             result = cert.certify(x, brake, np.zeros_like(margins))
             if result.ok:  # safe unless another disturbance comes first
                 return self._decision(brake, 4, result, rollouts, qp_status)
-        return self._decision(brake, 5, result, rollouts, qp_status)
+        if best_u is brake:
+            return self._decision(brake, 5, result, rollouts, qp_status)
+        return self._decision(best_u, 5, best, rollouts, qp_status)
 
     # ------------------------------------------------------------ robust
     def _robust_reset(self, obs, info, kwargs: dict, tries: int = 100):
@@ -416,9 +429,7 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
             f"(last rollout: {start.reason}, lowest h - margin {start.min_barrier:+.4f})"
         )
 
-    def _robust_observe(
-        self, x_before: np.ndarray, u: np.ndarray, certified: bool = True
-    ) -> dict[str, Any]:
+    def _robust_observe(self, x_before: np.ndarray, u: np.ndarray) -> dict[str, Any]:
         """Feed the estimator one period; check viability at the new state; report."""
         base = self.env.unwrapped
         robust = self._robust
@@ -433,7 +444,7 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
         ):
             predicted = pred[2]
         t0 = time.perf_counter()
-        robust.observe(x_before, u, base.feedback_state, predicted, certified)
+        robust.observe(x_before, u, base.feedback_state, predicted)
         self.last_estimator_time_s = time.perf_counter() - t0
         viable = robust.viability(base.feedback_state)
         self._n_nonviable += int(not viable)
