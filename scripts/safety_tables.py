@@ -14,7 +14,9 @@ robust=runs/robust/robust.md`` (the full table of ``docs/safety.md``).
 Each table replaces the block between ``<!-- NAME:begin -->`` and ``<!-- NAME:end -->``
 in the document, so no number there is copied by hand. ``--markdown NAME=FILE`` inserts
 any script's printed markdown the same way (``docs/results.md`` uses it:
-``--doc docs/results.md --markdown training=runs/training.md ...``).
+``--doc docs/results.md --markdown training=runs/training.md ...``), and
+``--falsify-summary NAME=a/falsify.json,b/falsify.json`` one row per falsifier run
+(its settings and totals).
 """
 
 from __future__ import annotations
@@ -192,6 +194,46 @@ def robust_summary_table(data: dict) -> str:
     return "\n".join(lines)
 
 
+def _falsify_label(args: dict) -> str:
+    """The run's settings from a ``falsify.json``'s ``args`` (strings, as stored)."""
+    import ast
+
+    adversaries = ast.literal_eval(args["adversaries"])
+    envs = [e.split("/")[-1] for e in ast.literal_eval(args["envs"])]
+    modes = ", ".join(ast.literal_eval(args["modes"]))
+    if args.get("quick") == "True":
+        size = "`--quick` (2 seeds x 40 steps, no shooting)"
+    else:
+        size = f"{args['seeds']} seeds x {args['steps']} steps"
+        if "shooting" in adversaries:
+            size += f" (shooting {args['shooting_seeds']} x {args['shooting_steps']})"
+    if args.get("current") not in (None, "None"):
+        speed, deg = ast.literal_eval(args["current"])
+        water = f"{speed:g} m/s at {deg:g} deg"
+    else:
+        water = "still water"
+    kind = "robust" if args.get("robust") == "True" else "still-water filter"
+    return f"{kind}, {water}; {size}; {' and '.join(envs)}; {modes}; {len(adversaries)} adversaries"
+
+
+def falsify_summary_table(paths: list[Path]) -> str:
+    """One row per ``falsify.json``: its settings and the filtered totals."""
+    lines = [
+        "| run | filtered steps | violating steps (h < -1e-6) | uncertified "
+        "| lowest h: obstacle / index / joints |",
+        "|---|---:|---:|---:|---|",
+    ]
+    for path in paths:
+        data = json.loads(Path(path).read_text())
+        s = data["summary"]
+        low = " / ".join(fmt(s["lowest_filtered"][k]) for k in KINDS)
+        lines.append(
+            f"| {_falsify_label(s['args'])} | {s['filtered_steps']} | "
+            f"{s['filtered_violations']} | {s['filtered_uncertified']} | {low} |"
+        )
+    return "\n".join(lines)
+
+
 def replace_block(text: str, name: str, body: str) -> tuple[str, bool]:
     """Replace the marked block ``name`` of ``text`` by ``body``; whether it was there."""
     pattern = re.compile(rf"(<!-- {name}:begin -->\n).*?(<!-- {name}:end -->)", re.S)
@@ -214,9 +256,21 @@ def main() -> None:
         metavar="NAME=FILE",
         help="insert a markdown file (a script's printed table) into block NAME",
     )
+    parser.add_argument(
+        "--falsify-summary",
+        action="append",
+        default=[],
+        metavar="NAME=JSON[,JSON...]",
+        help="one row per falsify.json (its settings and totals) into block NAME",
+    )
     parser.add_argument("--doc", type=Path, nargs="+", default=[Path("docs/safety.md")])
     args = parser.parse_args()
     blocks = {}
+    for item in args.falsify_summary:
+        name, _, paths = item.partition("=")
+        if not paths:
+            raise SystemExit(f"--falsify-summary takes NAME=JSON[,JSON...], got {item!r}")
+        blocks[name] = falsify_summary_table([Path(p) for p in paths.split(",")])
     if args.falsify:
         blocks["falsifier"] = falsify_table(json.loads(args.falsify.read_text()))
     if args.permissiveness:

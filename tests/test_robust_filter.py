@@ -4,6 +4,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
+from aiauv_gym.envs.ocean import DEFAULT_SENSOR_NOISE
 from aiauv_gym.errors import ConfigurationError
 from aiauv_gym.model import VehicleParams
 from aiauv_gym.registration import register_envs
@@ -236,9 +237,9 @@ def test_estimator_takes_the_certificates_prediction_bit_for_bit():
         robust, given = env._robust, []
         inner = robust.observe
 
-        def observe(x, u, x_next, predicted=None, inner=inner, share=share, given=given):
+        def observe(x, u, x_next, predicted=None, cert=True, inner=inner, share=share, given=given):
             given.append(predicted is not None)
-            inner(x, u, x_next, predicted if share else None)
+            inner(x, u, x_next, predicted if share else None, cert)
 
         robust.observe = observe
         env.reset(seed=3)
@@ -495,3 +496,25 @@ def test_comparing_with_a_fresh_hold_point_lets_an_overshooting_hold_go():
     assert held["min_barrier"] < -0.1
     compared = _near_start_episode(sk, "const_plus", 1, alternatives=True)
     assert compared["min_barrier"] > 0.0, compared
+
+
+def test_no_alternatives_with_a_sensed_state():
+    """With a sensor-noise bound the fresh hold point is not compared (0.4.0's hold rule)."""
+    noisy = SafetyFilter(
+        mk(observation_noise=DEFAULT_SENSOR_NOISE, feedback="estimated"), robust=True
+    )
+    noisy.reset(seed=0)
+    robust, base = noisy._robust, noisy.unwrapped
+    assert not robust.exact_feedback
+    x, u_prev = base.feedback_state.copy(), base.last_input.copy()
+    u = robust.brake(x, u_prev)
+    robust.observe(x, u, predict(x, u, robust._plant_args), certified=True)
+    assert robust.hold_point is not None and robust.alternatives(x, u) == []
+    # a clipped backup applied uncertified drops the hold point there
+    robust.brake(x, u)
+    robust._brake = (*robust._brake[:3], False)
+    robust.observe(x, robust._brake[1], x, certified=False)
+    assert robust.hold_point is None
+    exact = SafetyFilter(mk(), robust=True)
+    exact.reset(seed=0)
+    assert exact._robust.exact_feedback

@@ -875,6 +875,8 @@ class RobustCertifier(_CertifierBase):
         self._brake: tuple | None = None  # (x, u, hold_q) of the last brake computed
         self._viable = True
         self._noise = self._noise_bound()
+        self.exact_feedback = not (np.any(self._noise[0] > 0) or np.any(self._noise[1] > 0))
+        """No sensor-noise bound: the state the filter acts on is the plant's own."""
         self._alts: list[tuple] = []  # (x, u, hold point) of this step's alternatives()
 
     def _noise_bound(self) -> tuple[np.ndarray, np.ndarray]:
@@ -906,26 +908,33 @@ class RobustCertifier(_CertifierBase):
         u: np.ndarray,
         x_next: np.ndarray,
         predicted: np.ndarray | None = None,
+        certified: bool = True,
     ) -> None:
         """One control period of (feedback state, applied input, next feedback state).
 
         ``predicted``: this certifier's model state one period after x with u (the
         applied certificate's first period, ``Certificate.next_state``), if there is
         one: the estimator's own prediction at the same estimate, bit for bit
-        (:meth:`DisturbanceObserver.update`). The hold point stays while the backup
-        toward it is applied, certified or not; the backup from a fresh hold point
+        (:meth:`DisturbanceObserver.update`); ``certified``: whether u was applied
+        with a certificate. The hold point stays while the backup toward it is
+        applied, certified or not; the backup from a fresh hold point
         (:meth:`alternatives`), applied, makes x's configuration the hold point; any
         other input drops it (the next backup starts from a fresh one). Where the
         backup toward the kept point is not certified the filter certifies the fresh
         one too and, if neither is, applies the one whose rollout came closer to its
         margins, so an uncertified PD that overshoots under the input rate bound is
         let go once the fresh point does better (docs/safety.md, "The configuration
-        hold").
+        hold"). With a sensor-noise bound (a sensed state, :attr:`exact_feedback`
+        false) there are no alternatives and 0.4.0's rule holds: the point stays
+        while its backup is applied certified or inside the input box, and a clipped
+        backup applied uncertified drops it.
         """
         est = self.observer.update(x, u, x_next, predicted)
         if self.hold:
             last = self._brake
             keep = last is not None and _same_bits(last[0], x) and _same_bits(last[1], u)
+            if not self.exact_feedback:
+                keep = keep and (certified or last[3])
             self._hold_q = last[2] if keep else None
             for alt_x, alt_u, alt_q in self._alts:  # the fresh hold point's backup applied
                 if _same_bits(alt_x, x) and _same_bits(alt_u, u):
@@ -983,11 +992,15 @@ class RobustCertifier(_CertifierBase):
         With a kept hold point (:attr:`hold_point`): the backup at x from a *fresh*
         one, x's own configuration (zero hold error: the velocity-only station keeping
         at this step; its rollout then holds the model's configuration after the
-        first period, as every candidate's does). Empty otherwise. The filter
-        certifies each in turn; where none is certified either, it applies the one
-        whose rollout came closest to its margins (:meth:`compared`).
+        first period, as every candidate's does). Empty otherwise, and with a
+        sensor-noise bound (:attr:`exact_feedback` false): there the rollouts start
+        from a sensed state, their margins ranked the two backups differently from
+        step to step and the applied law alternated between them until the base spun
+        (measured: docs/safety.md, "The configuration hold"). The filter certifies
+        each in turn; where none is certified either, it applies the one whose
+        rollout came closest to its margins.
         """
-        if not self.hold or self._hold_q is None:
+        if not self.hold or self._hold_q is None or not self.exact_feedback:
             return []
         x = np.asarray(x, dtype=np.float64)
         fresh = x[: 7 + self.nominal.n_joints].copy()

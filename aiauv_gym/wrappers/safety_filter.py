@@ -16,11 +16,15 @@ cand  source          input
                       rows of a CBF-QP (``mode``, ``barrier_model``, ``tightening``)
 2     ``blend``       halfway between the projection (or :math:`u_{rl}`) and the brake
 3     ``brake``       the brake backup input :math:`B^+(-K M \zeta)`, clipped to the box
+                      (``robust``: where the backup toward the kept hold point fails,
+                      also the backup from a fresh one, ``alternatives``)
 4     ``recovery``    the brake, certified with zero margins only (after a disturbance
                       ate into the margins: safe unless another disturbance comes first)
 5     ``uncertified`` the brake, although its certificate failed (only reachable when
                       the plant leaves the model: a disturbance beyond the margins,
                       model mismatch); counted and flagged ``certified = False``
+                      (``robust``: of the two backups, the one whose rollout came
+                      closer to its margins)
 ====  ==============  ==============================================================
 
 A candidate is certified when the model, integrated exactly as the env integrates
@@ -317,7 +321,7 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
             "min_barrier": info["min_barrier"],
         }
         if self._robust is not None:
-            safety.update(self._robust_observe(x_before, u_safe))
+            safety.update(self._robust_observe(x_before, u_safe, decision["certified"]))
         if self.record_timing:
             safety["filter_time_s"] = self.last_filter_time_s
         if self.correction_penalty > 0:
@@ -429,7 +433,9 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
             f"(last rollout: {start.reason}, lowest h - margin {start.min_barrier:+.4f})"
         )
 
-    def _robust_observe(self, x_before: np.ndarray, u: np.ndarray) -> dict[str, Any]:
+    def _robust_observe(
+        self, x_before: np.ndarray, u: np.ndarray, certified: bool = True
+    ) -> dict[str, Any]:
         """Feed the estimator one period; check viability at the new state; report."""
         base = self.env.unwrapped
         robust = self._robust
@@ -444,7 +450,7 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
         ):
             predicted = pred[2]
         t0 = time.perf_counter()
-        robust.observe(x_before, u, base.feedback_state, predicted)
+        robust.observe(x_before, u, base.feedback_state, predicted, certified)
         self.last_estimator_time_s = time.perf_counter() - t0
         viable = robust.viability(base.feedback_state)
         self._n_nonviable += int(not viable)
