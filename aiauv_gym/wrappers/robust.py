@@ -995,7 +995,7 @@ class RobustCertifier(_CertifierBase):
         first period, as every candidate's does). Empty otherwise, and with a
         sensor-noise bound (:attr:`exact_feedback` false): there the rollouts start
         from a sensed state, their margins ranked the two backups differently from
-        step to step and the applied law alternated between them until the base spun
+        step to step and the applied law alternated between them until the base rolled
         (measured: docs/safety.md, "The configuration hold"). The filter certifies
         each in turn; where none is certified either, it applies the one whose
         rollout came closest to its margins.
