@@ -441,10 +441,9 @@ def test_alternative_is_the_backup_from_a_fresh_hold_point():
     )  # fmt: skip
     np.testing.assert_array_equal(alt, fresh)
     assert not np.allclose(alt, kept)
-    # applied, the fresh backup is a candidate like the others: the next backup starts
-    # from a fresh hold point (its rollout's)
+    # applied, the fresh backup makes x1's configuration the hold point
     robust.observe(x1, alt, predict(x1, alt, robust._plant_args))
-    assert robust.hold_point is None
+    np.testing.assert_array_equal(robust.hold_point, x1[:15])
 
 
 def _near_start_episode(env_id: str, adversary: str, seed: int, alternatives: bool) -> dict:

@@ -877,6 +877,7 @@ class RobustCertifier(_CertifierBase):
         self._noise = self._noise_bound()
         self.exact_feedback = not (np.any(self._noise[0] > 0) or np.any(self._noise[1] > 0))
         """No sensor-noise bound: the state the filter acts on is the plant's own."""
+        self._alts: list[tuple] = []  # (x, u, hold point) of this step's alternatives()
 
     def _noise_bound(self) -> tuple[np.ndarray, np.ndarray]:
         """Per-DOF bounds on the sensed configuration and velocity error (e_q0, e_z0)."""
@@ -916,10 +917,9 @@ class RobustCertifier(_CertifierBase):
         one: the estimator's own prediction at the same estimate, bit for bit
         (:meth:`DisturbanceObserver.update`); ``certified``: whether u was applied
         with a certificate. The hold point stays while the backup toward it is
-        applied, certified or not; any other input drops it, the backup from a fresh
-        hold point (:meth:`alternatives`) included, and the next backup starts from a
-        fresh one (the configuration a fresh candidate's rollout holds: the model's
-        after its first period). Where the
+        applied, certified or not; the backup from a fresh hold point
+        (:meth:`alternatives`), applied, makes x's configuration the hold point; any
+        other input drops it (the next backup starts from a fresh one). Where the
         backup toward the kept point is not certified the filter certifies the fresh
         one too and, if neither is, applies the one whose rollout came closer to its
         margins, so an uncertified PD that overshoots under the input rate bound is
@@ -936,7 +936,10 @@ class RobustCertifier(_CertifierBase):
             if not self.exact_feedback:
                 keep = keep and (certified or last[3])
             self._hold_q = last[2] if keep else None
-            self._brake = None
+            for alt_x, alt_u, alt_q in self._alts:  # the fresh hold point's backup applied
+                if _same_bits(alt_x, x) and _same_bits(alt_u, u):
+                    self._hold_q = alt_q
+            self._brake, self._alts = None, []
         speed = float(np.linalg.norm(est.current))
         if speed > self.spec.current_speed:  # outside the class: keep the estimate, say so
             bound = est.current_bound
@@ -1011,6 +1014,7 @@ class RobustCertifier(_CertifierBase):
             self._du_max,
             self._u_max,
         )
+        self._alts = [(x.copy(), u.copy(), fresh)]
         return [u]
 
     @property
