@@ -9,6 +9,10 @@ table.
     python benchmarks/falsify_filter.py --out runs/falsify            # full search
     python benchmarks/falsify_filter.py --quick                       # a minute
     python benchmarks/falsify_filter.py --robust --current 0.3 45     # robust=True in a current
+    python benchmarks/falsify_filter.py --robust --noise 1 --quick    # ... on a sensed state
+
+``--noise k``: the env's navigation noise (``DEFAULT_SENSOR_NOISE``) times k, and the
+filter acting on the estimated state (``feedback="estimated"``).
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ from tqdm import tqdm
 
 import aiauv_gym  # noqa: F401  (registers the ids)
 from aiauv_gym.cli_types import DefaultsHelpFormatter, finite_float, nonnegative_int, positive_int
+from aiauv_gym.envs.ocean import DEFAULT_SENSOR_NOISE, ObservationNoise
 from aiauv_gym.wrappers import SafetyFilter
 from aiauv_gym.wrappers.falsifier import ADVERSARIES, KINDS, attack
 
@@ -66,7 +71,15 @@ def main() -> None:
         metavar=("SPEED", "DEG"),
         help="constant horizontal current: speed [m/s] and direction [deg]",
     )
+    parser.add_argument(
+        "--noise",
+        type=finite_float,
+        default=0.0,
+        help="sensor noise: DEFAULT_SENSOR_NOISE times this, feedback='estimated' (0: none)",
+    )
     args = parser.parse_args()
+    if args.noise < 0:
+        parser.error(f"--noise must be >= 0, got {args.noise}")
     if args.quick:
         args.seeds, args.steps = 2, 40
         args.adversaries = [a for a in args.adversaries if a != "shooting"]
@@ -86,6 +99,9 @@ def main() -> None:
         if args.current is not None:
             speed, deg = args.current[0], math.radians(args.current[1])
             kwargs["current"] = (speed * math.cos(deg), speed * math.sin(deg), 0.0)
+        if args.noise > 0:
+            std = {k: args.noise * v for k, v in DEFAULT_SENSOR_NOISE.std.items()}
+            kwargs.update(observation_noise=ObservationNoise(std=std), feedback="estimated")
         env = gym.make(env_id, action_mode="inputs", **kwargs)
         if mode != "none":
             env = SafetyFilter(env, mode=mode, robust=args.robust)

@@ -212,6 +212,9 @@ def _falsify_label(args: dict) -> str:
         water = f"{speed:g} m/s at {deg:g} deg"
     else:
         water = "still water"
+    noise = float(args.get("noise", 0.0) or 0.0)
+    if noise > 0:
+        water += f", sensor noise x{noise:g} (estimated state)"
     kind = "robust" if args.get("robust") == "True" else "still-water filter"
     return f"{kind}, {water}; {size}; {' and '.join(envs)}; {modes}; {len(adversaries)} adversaries"
 
