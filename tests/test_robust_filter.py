@@ -428,13 +428,13 @@ def test_alternative_is_the_backup_from_a_fresh_hold_point():
     filt.reset(seed=0)
     robust, base = filt._robust, filt.unwrapped
     x0, u_prev = base.feedback_state.copy(), base.last_input.copy()
-    assert robust.alternatives(x0, u_prev) == []  # no hold point kept yet
+    assert robust.alternative(x0, u_prev) is None  # no hold point kept yet
     x0[15:] = np.random.default_rng(0).normal(0, 0.05, 14)
     u = robust.brake(x0, u_prev)
     x1 = predict(x0, u, robust._plant_args)
     robust.observe(x0, u, x1)  # the hold point is x0's configuration
     kept = robust.brake(x1, u)
-    (alt,) = robust.alternatives(x1, u)
+    alt = robust.alternative(x1, u)
     fresh, *_ = hold_backup_input(
         x1, robust._pk, robust.brake_rate, robust.hold_gain, x1[:15].copy(), u,
         robust._du_max, robust._u_max,
@@ -446,14 +446,14 @@ def test_alternative_is_the_backup_from_a_fresh_hold_point():
     np.testing.assert_array_equal(robust.hold_point, x1[:15])
 
 
-def _near_start_episode(env_id: str, adversary: str, seed: int, alternatives: bool) -> dict:
+def _near_start_episode(env_id: str, adversary: str, seed: int, alternative: bool) -> dict:
     """A falsifier episode (obstacle near the start, 0.25 m/s at 45 deg), 40 steps."""
     from aiauv_gym.wrappers.falsifier import _near_start_obstacle, make_policy
 
     c = 0.25 * np.array([np.cos(np.pi / 4), np.sin(np.pi / 4), 0.0])
     filt = SafetyFilter(mk(current=tuple(c)), mode="single", robust=True)
-    if not alternatives:
-        filt._robust.alternatives = lambda x, u_prev: []
+    if not alternative:
+        filt._robust.alternative = lambda x, u_prev: None
     policy, rng = make_policy(adversary), np.random.default_rng(10_000 + seed)
     filt.reset(seed=seed)
     filt.reset(seed=seed, options={"obstacles": _near_start_obstacle(filt, rng)})
@@ -476,9 +476,9 @@ def test_fresh_hold_point_keeps_the_falsifiers_joint_limit_episode_certified():
     point and the velocity-only backup let the joint creep past its limit. The
     backup from a fresh hold point is certified there.
     """
-    without = _near_start_episode(REACH, "uniform", 1, alternatives=False)
+    without = _near_start_episode(REACH, "uniform", 1, alternative=False)
     assert 20 in without["uncertified"]  # the kept hold point's backup alone: not certified
-    with_it = _near_start_episode(REACH, "uniform", 1, alternatives=True)
+    with_it = _near_start_episode(REACH, "uniform", 1, alternative=True)
     assert with_it["min_barrier"] > 0.0 and 20 not in with_it["uncertified"], with_it
 
 
@@ -492,9 +492,9 @@ def test_comparing_with_a_fresh_hold_point_lets_an_overshooting_hold_go():
     go and no barrier is crossed.
     """
     sk = "aiauv_gym/AIAUVStationKeeping-v1"
-    held = _near_start_episode(sk, "const_plus", 1, alternatives=False)
+    held = _near_start_episode(sk, "const_plus", 1, alternative=False)
     assert held["min_barrier"] < -0.1
-    compared = _near_start_episode(sk, "const_plus", 1, alternatives=True)
+    compared = _near_start_episode(sk, "const_plus", 1, alternative=True)
     assert compared["min_barrier"] > 0.0, compared
 
 
@@ -509,7 +509,7 @@ def test_no_alternatives_with_a_sensed_state():
     x, u_prev = base.feedback_state.copy(), base.last_input.copy()
     u = robust.brake(x, u_prev)
     robust.observe(x, u, predict(x, u, robust._plant_args), certified=True)
-    assert robust.hold_point is not None and robust.alternatives(x, u) == []
+    assert robust.hold_point is not None and robust.alternative(x, u) is None
     # a clipped backup applied uncertified drops the hold point there
     robust.brake(x, u)
     robust._brake = (*robust._brake[:3], False)

@@ -887,12 +887,12 @@ class _CertifierBase:
         )
         return u
 
-    def alternatives(self, x: np.ndarray, u_prev: np.ndarray) -> list[np.ndarray]:
-        """Other backup inputs to certify where the brake is not: here none.
+    def alternative(self, x: np.ndarray, u_prev: np.ndarray) -> np.ndarray | None:
+        """Another backup input to certify where the brake is not: here none.
 
-        The robust certifier's: :meth:`RobustCertifier.alternatives`.
+        The robust certifier's: :meth:`RobustCertifier.alternative`.
         """
-        return []
+        return None
 
     def barrier_values(self, x: np.ndarray) -> np.ndarray:
         """The env's barrier values at x, computed by the certificate's kernel."""

@@ -877,7 +877,7 @@ class RobustCertifier(_CertifierBase):
         self._noise = self._noise_bound()
         self.exact_feedback = not (np.any(self._noise[0] > 0) or np.any(self._noise[1] > 0))
         """No sensor-noise bound: the state the filter acts on is the plant's own."""
-        self._alts: list[tuple] = []  # (x, u, hold point) of this step's alternatives()
+        self._alt: tuple | None = None  # (x, u, hold point) of this step's alternative()
 
     def _noise_bound(self) -> tuple[np.ndarray, np.ndarray]:
         """Per-DOF bounds on the sensed configuration and velocity error (e_q0, e_z0)."""
@@ -918,7 +918,7 @@ class RobustCertifier(_CertifierBase):
         (:meth:`DisturbanceObserver.update`); ``certified``: whether u was applied
         with a certificate. The hold point stays while the backup toward it is
         applied, certified or not; the backup from a fresh hold point
-        (:meth:`alternatives`), applied, makes x's configuration the hold point; any
+        (:meth:`alternative`), applied, makes x's configuration the hold point; any
         other input drops it (the next backup starts from a fresh one). Where the
         backup toward the kept point is not certified the filter certifies the fresh
         one too and, if neither is, applies the one whose rollout came closer to its
@@ -936,10 +936,10 @@ class RobustCertifier(_CertifierBase):
             if not self.exact_feedback:
                 keep = keep and (certified or last[3])
             self._hold_q = last[2] if keep else None
-            for alt_x, alt_u, alt_q in self._alts:  # the fresh hold point's backup applied
-                if _same_bits(alt_x, x) and _same_bits(alt_u, u):
-                    self._hold_q = alt_q
-            self._brake, self._alts = None, []
+            alt = self._alt  # the fresh hold point's backup applied: its point
+            if alt is not None and _same_bits(alt[0], x) and _same_bits(alt[1], u):
+                self._hold_q = alt[2]
+            self._brake, self._alt = None, None
         speed = float(np.linalg.norm(est.current))
         if speed > self.spec.current_speed:  # outside the class: keep the estimate, say so
             bound = est.current_bound
@@ -971,8 +971,19 @@ class RobustCertifier(_CertifierBase):
         if not self.hold:
             return super().brake(x, u_prev)
         x = np.asarray(x, dtype=np.float64)
-        n = self.nominal.n_joints
-        hold_q = x[: 7 + n].copy() if self._hold_q is None else self._hold_q
+        hold_q = self._own_configuration(x) if self._hold_q is None else self._hold_q
+        u, unclipped = self._hold_backup(x, u_prev, hold_q)
+        self._brake = (x.copy(), u.copy(), hold_q, unclipped)
+        return u
+
+    def _own_configuration(self, x: np.ndarray) -> np.ndarray:
+        """The configuration of x (shape (7+n,)): a fresh hold point at x."""
+        return x[: 7 + self.nominal.n_joints].copy()
+
+    def _hold_backup(
+        self, x: np.ndarray, u_prev: np.ndarray, hold_q: np.ndarray
+    ) -> tuple[np.ndarray, bool]:
+        """:func:`hold_backup_input` toward ``hold_q`` in this step's model: (u, unclipped)."""
         u, unclipped, *_ = hold_backup_input(
             x,
             self._pk,
@@ -983,39 +994,29 @@ class RobustCertifier(_CertifierBase):
             self._du_max,
             self._u_max,
         )
-        self._brake = (x.copy(), u.copy(), hold_q, bool(unclipped))
-        return u
+        return u, bool(unclipped)
 
-    def alternatives(self, x: np.ndarray, u_prev: np.ndarray) -> list[np.ndarray]:
-        """Other backups to certify where the backup toward the kept hold point fails.
+    def alternative(self, x: np.ndarray, u_prev: np.ndarray) -> np.ndarray | None:
+        """Another backup to certify where the backup toward the kept hold point fails.
 
         With a kept hold point (:attr:`hold_point`): the backup at x from a *fresh*
         one, x's own configuration (zero hold error: the velocity-only station keeping
         at this step; its rollout then holds the model's configuration after the
-        first period, as every candidate's does). Empty otherwise, and with a
+        first period, as every candidate's does). ``None`` otherwise, and with a
         sensor-noise bound (:attr:`exact_feedback` false): there the rollouts start
         from a sensed state, their margins ranked the two backups differently from
         step to step and the applied law alternated between them until the base rolled
         (measured: docs/safety.md, "The configuration hold"). The filter certifies
-        each in turn; where none is certified either, it applies the one whose
-        rollout came closest to its margins.
+        it too; where neither is certified, it applies the one whose rollout came
+        closer to its margins.
         """
         if not self.hold or self._hold_q is None or not self.exact_feedback:
-            return []
+            return None
         x = np.asarray(x, dtype=np.float64)
-        fresh = x[: 7 + self.nominal.n_joints].copy()
-        u, *_ = hold_backup_input(
-            x,
-            self._pk,
-            self.brake_rate,
-            self.hold_gain,
-            fresh,
-            np.asarray(u_prev, dtype=np.float64),
-            self._du_max,
-            self._u_max,
-        )
-        self._alts = [(x.copy(), u.copy(), fresh)]
-        return [u]
+        fresh = self._own_configuration(x)
+        u, _ = self._hold_backup(x, u_prev, fresh)
+        self._alt = (x.copy(), u.copy(), fresh)
+        return u
 
     @property
     def hold_point(self) -> np.ndarray | None:

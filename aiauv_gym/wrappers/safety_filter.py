@@ -17,7 +17,7 @@ cand  source          input
 2     ``blend``       halfway between the projection (or :math:`u_{rl}`) and the brake
 3     ``brake``       the brake backup input :math:`B^+(-K M \zeta)`, clipped to the box
                       (``robust``: where the backup toward the kept hold point fails,
-                      also the backup from a fresh one, ``alternatives``)
+                      also the backup from a fresh one, ``alternative``)
 4     ``recovery``    the brake, certified with zero margins only (after a disturbance
                       ate into the margins: safe unless another disturbance comes first)
 5     ``uncertified`` the brake, although its certificate failed (only reachable when
@@ -385,8 +385,8 @@ class SafetyFilter(gym.Wrapper, gym.utils.RecordConstructorArgs):
         # robust: the backup from a fresh hold point, certified in turn; if it is not
         # either, the one of the two whose rollout came closer to its margins is kept
         best_u, best = brake, result
-        alternatives = cert.alternatives(x, u_prev)
-        for alt in alternatives:
+        alt = cert.alternative(x, u_prev)
+        if alt is not None:
             rollouts += 1
             res = cert.certify(x, alt, margins)
             if res.ok:
